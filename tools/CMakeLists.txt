@@ -3,3 +3,4 @@ target_link_libraries(twinsert-cell-info PRIVATE twinsert::core twinsert_warning
 target_compile_definitions(twinsert-cell-info PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
 add_subdirectory(partgen)
 add_subdirectory(trials)
+add_subdirectory(plan)

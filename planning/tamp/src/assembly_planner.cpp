@@ -1,0 +1,1336 @@
+#include "twinsert/planning/assembly_planner.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <numbers>
+#include <queue>
+#include <random>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <unordered_map>
+
+#include "twinsert/planning/collision_world.hpp"
+
+namespace twinsert::planning {
+
+using core::Joint6;
+using core::Pose;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr double kPi = std::numbers::pi;
+constexpr int kArmCount = 2;
+constexpr const char* kArmNames[kArmCount] = {"left", "right"};
+// The links that touch a held part: the palm and the fingers (the collision world allows them
+// with a part attached to their own arm; handovers need the other hand's too).
+constexpr const char* kGripperLinks[] = {"gripper_base_link", "left_finger_link", "right_finger_link"};
+// Estimated times of gripper actions (2F-85 at 0.1 m/s over the approach clearance, plus settling).
+constexpr double kCloseTime = 0.5;
+constexpr double kOpenTime = 0.4;
+
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Rest-to-rest time of one joint over |d| with speed v and acceleration a (trapezoid or triangle).
+double trapezoidTime(double d, double v, double a) {
+  d = std::abs(d);
+  if (d <= 0.0) return 0.0;
+  if (d <= v * v / a) return 2.0 * std::sqrt(d / a);
+  return d / v + v / a;
+}
+
+std::uint64_t mix(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+Pose translated(const Pose& T, const Eigen::Vector3d& d_world) {
+  Pose out = T;
+  out.translation() += d_world;
+  return out;
+}
+
+// TCP backed off along its own approach axis (z) by d.
+Pose backedOff(const Pose& T_world_tcp, double d) { return translated(T_world_tcp, -d * T_world_tcp.linear().col(2)); }
+
+struct PartData {
+  const core::PartModel* model = nullptr;
+  std::vector<Grasp> grasps;      // the analysed set, best first
+  std::vector<int> graph_grasps;  // indices into grasps: a diverse subset
+  std::vector<StablePlacement> placements;
+  double radius = 0.0;   // bounding radius about the part origin, m
+  int axial_grasp = -1;  // mating part: the insertion grasp, always in the graph
+};
+
+// See its use in AssemblyPlanner::Impl.
+std::optional<Grasp> axialGrasp(const core::PartModel& part, const GripperModel& gripper) {
+  const Pose& T_pm = part.T_part_mating;
+  const Eigen::Vector3d ex = T_pm.linear().col(0), ey = T_pm.linear().col(1), ez = T_pm.linear().col(2);
+  const double face = ez.dot(T_pm.translation());
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e9), hi = -lo;
+  for (const Eigen::Vector3d& p : part.mesh.vertices) {
+    if (ez.dot(p) > face + 1e-9) continue;  // the pegs in front of the mating face are not gripped
+    const Eigen::Vector3d c(ex.dot(p), ey.dot(p), ez.dot(p));
+    lo = lo.cwiseMin(c);
+    hi = hi.cwiseMax(c);
+  }
+  if (!(hi.x() >= lo.x())) return std::nullopt;
+  const bool across_x = (hi.x() - lo.x()) < (hi.y() - lo.y());
+  const Eigen::Vector3d closing = across_x ? ex : ey;
+  Grasp g;
+  g.jaw_width = across_x ? hi.x() - lo.x() : hi.y() - lo.y();
+  if (g.jaw_width > gripper.maxJawWidth() - 0.004) return std::nullopt;
+  g.approach_width = std::min(g.jaw_width + 0.02, gripper.maxJawWidth());
+  Pose T = Pose::Identity();
+  T.linear().col(0) = closing.cross(ez);
+  T.linear().col(1) = closing;
+  T.linear().col(2) = ez;
+  const Eigen::Vector2d centre = 0.5 * (lo.head<2>() + hi.head<2>());
+  // Pad tips (TCP z = pad z_max) 1 mm behind the face.
+  T.translation() = ex * centre.x() + ey * centre.y() + ez * (face - 0.001 - gripper.pad().z_max);
+  if (handCollidesWithPart(part.mesh, gripper, T, g.jaw_width + 0.0006)) return std::nullopt;
+  g.T_part_tcp = T;
+  g.score = 1.0;
+  return g;
+}
+
+// Greedy diverse subset: best-scoring first, skipping grasps that are near-copies of one taken
+// (approach and closing axes within 25° and TCP within 1 cm), so the graph sees many hand poses.
+std::vector<int> diverseGrasps(const std::vector<Grasp>& grasps, const std::vector<int>& candidates, int count) {
+  std::vector<int> taken;
+  const double cos_limit = std::cos(25.0 * kPi / 180.0);
+  for (int i : candidates) {
+    if (static_cast<int>(taken.size()) >= count) break;
+    const Pose& T = grasps[static_cast<size_t>(i)].T_part_tcp;
+    bool near_copy = false;
+    for (int j : taken) {
+      const Pose& U = grasps[static_cast<size_t>(j)].T_part_tcp;
+      if (T.linear().col(2).dot(U.linear().col(2)) > cos_limit &&
+          std::abs(T.linear().col(1).dot(U.linear().col(1))) > cos_limit &&
+          (T.translation() - U.translation()).norm() < 0.01) {
+        near_copy = true;
+        break;
+      }
+    }
+    if (!near_copy) taken.push_back(i);
+  }
+  return taken;
+}
+
+// The graph's grasps: a diverse set over all grasps, plus diverse sets of those usable on the
+// table at the initial pose and in each placement used, so table poses are never left without.
+std::vector<int> graphGrasps(const std::vector<Grasp>& grasps, const std::vector<StablePlacement>& placements,
+                             const std::vector<int>& usable_initial, const std::vector<int>& reach_goal, int count,
+                             int max_placements) {
+  std::vector<int> all(grasps.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  std::vector<int> out = diverseGrasps(grasps, all, count);
+  auto add = [&](std::vector<int> more) { out.insert(out.end(), more.begin(), more.end()); };
+  std::vector<int> ui = usable_initial;
+  std::sort(ui.begin(), ui.end());  // best score first: grasps are ordered by score
+  add(diverseGrasps(grasps, ui, std::max(4, count / 2)));
+  add(diverseGrasps(grasps, reach_goal, std::max(4, count / 2)));
+  for (int p = 0; p < std::min<int>(max_placements, static_cast<int>(placements.size())); ++p) {
+    std::vector<int> u = placements[static_cast<size_t>(p)].usable_grasps;
+    std::sort(u.begin(), u.end());
+    add(diverseGrasps(grasps, u, std::max(4, count / 4)));
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+std::vector<int> withAxial(std::vector<int> grasps, int axial) {
+  if (axial >= 0 && !std::binary_search(grasps.begin(), grasps.end(), axial)) {
+    grasps.push_back(axial);
+    std::sort(grasps.begin(), grasps.end());
+  }
+  return grasps;
+}
+
+enum class PoseKind { Initial, Handover, Placement, Goal };
+
+struct PartPose {
+  PoseKind kind = PoseKind::Initial;
+  Pose T_world_part = Pose::Identity();
+  std::string name;  // "initial", "handover 2", "placement 5", "goal"
+  int placement = -1;
+  bool onTable() const { return kind == PoseKind::Initial || kind == PoseKind::Placement; }
+};
+
+// A grasp of one arm at one part pose, with its configurations.
+struct Node {
+  int pose = 0, grasp = 0, arm = 0;  // grasp: index into PartData::grasps
+  Joint6 q_grasp = Joint6::Zero();   // TCP at the grasp
+  Joint6 q_pre = Joint6::Zero();     // approach/retreat pose 70 mm back along the hand
+  Joint6 q_lift = Joint6::Zero();    // table poses: lifted 70 mm up
+  bool valid = true;
+  // Mating goal: straight descent from the staging pose to pre-assembly, and the configuration at
+  // full insertion (the compliant phase ends there).
+  std::vector<Joint6> descent;
+  Joint6 q_inserted = Joint6::Zero();
+};
+
+// Everything one part's search needs: its poses, the arms that may move it, who waits where.
+struct PartProblem {
+  bool mating = true;
+  std::string part_name;
+  const PartData* data = nullptr;
+  std::vector<int> arms;  // arms allowed to hold the part
+  std::vector<int> goal_arms;
+  bool handover = true;
+  bool require_perpendicular = false;
+  std::array<Joint6, kArmCount> rest{};  // where an arm not holding the part waits
+  Pose T_world_initial = Pose::Identity();
+  Pose T_world_goal = Pose::Identity();  // mating: the staging pose
+  // Mating only: the pre-assembly and assembled poses below the staging pose.
+  Pose T_world_preassembly = Pose::Identity();
+  Pose T_world_assembled = Pose::Identity();
+  // Assembly only: the mating arm holding its part at the staging pose, and its descent.
+  int other_arm = -1;
+  int other_grasp = -1;
+  const Node* other_goal = nullptr;
+  // Other part resting on the table at this pose (an obstacle to avoid with placements).
+  Pose T_world_other_part = Pose::Identity();
+  double other_radius = 0.0;
+};
+
+struct PartPlanOutcome {
+  bool success = false;
+  std::string failure_reason;
+  std::vector<PlanStep> steps;
+  std::vector<GraspUse> grasps;
+  Node goal;  // the goal node reached
+  int handovers = 0, placements = 0;
+  double best_handover_angle = -1.0;
+};
+
+}  // namespace
+
+void checkOptions(const AssemblyPlannerOptions& o) {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("assembly planner option " + what); };
+  if (!(o.time_budget_s > 0.0) || !std::isfinite(o.time_budget_s)) fail("time_budget_s must be > 0");
+  if (!(o.perpendicular_tolerance_rad >= 0.0 && o.perpendicular_tolerance_rad < kPi / 4))
+    fail("perpendicular_tolerance_rad must lie in [0, pi/4)");
+  if (!o.mating_arm.empty() && o.mating_arm != "left" && o.mating_arm != "right")
+    fail("mating_arm must be \"left\", \"right\" or empty, not \"" + o.mating_arm + "\"");
+  if (o.graph_grasps < 1 || o.graph_grasps > 600) fail("graph_grasps must lie in [1, 600]");
+  if (o.handover_poses < 0 || o.handover_poses > 64) fail("handover_poses must lie in [0, 64]");
+  if (o.placement_positions < 0 || o.placement_positions > 32) fail("placement_positions must lie in [0, 32]");
+  if (o.max_placements < 0 || o.max_placements > 32) fail("max_placements must lie in [0, 32]");
+  if (!(o.approach_distance_m >= 0.02 && o.approach_distance_m <= 0.2))
+    fail("approach_distance_m must lie in [0.02, 0.2]");
+  if (!(o.lift_distance_m >= 0.02 && o.lift_distance_m <= 0.2)) fail("lift_distance_m must lie in [0.02, 0.2]");
+  if (!(o.staging_offset_m >= 0.0 && o.staging_offset_m <= 0.2)) fail("staging_offset_m must lie in [0, 0.2]");
+  if (!(o.linear_speed_mps > 0.0 && o.linear_speed_mps <= 0.5)) fail("linear_speed_mps must lie in (0, 0.5]");
+  if (!(o.linear_accel_mps2 > 0.0 && o.linear_accel_mps2 <= 5.0)) fail("linear_accel_mps2 must lie in (0, 5]");
+  if (!(o.velocity_scale > 0.0 && o.velocity_scale <= 1.0)) fail("velocity_scale must lie in (0, 1]");
+  if (!(o.acceleration_scale > 0.0 && o.acceleration_scale <= 1.0)) fail("acceleration_scale must lie in (0, 1]");
+  if (!(o.max_acceleration > 0.0 && o.max_acceleration <= 20.0)) fail("max_acceleration must lie in (0, 20]");
+  if (!(o.gripper_speed_mps >= 0.02 && o.gripper_speed_mps <= 0.15)) fail("gripper_speed_mps must lie in [0.02, 0.15]");
+  if (!(o.gripper_force_n >= 20.0 && o.gripper_force_n <= 235.0)) fail("gripper_force_n must lie in [20, 235]");
+  if (o.max_rebuilds < 0 || o.max_rebuilds > 100) fail("max_rebuilds must lie in [0, 100]");
+  if (!(o.rrt.time_budget_s > 0.0)) fail("rrt.time_budget_s must be > 0");
+  if (!(o.rrt.range_rad > 0.0)) fail("rrt.range_rad must be > 0");
+  if (!(o.rrt.check_step_rad > 0.0 && o.rrt.check_step_rad <= 0.1)) fail("rrt.check_step_rad must lie in (0, 0.1]");
+}
+
+struct AssemblyPlanner::Impl {
+  core::CellDescription cell;
+  core::AssemblyModel assembly;
+  GripperModel gripper;
+  PartData mating, assembly_part;
+  std::array<core::ArmKinematics, kArmCount> kinematics;
+  std::array<Joint6, kArmCount> home{};
+  CollisionWorld base_world;
+  double grasp_analysis_s = 0.0;
+
+  Impl(const core::CellDescription& c, const core::AssemblyModel& a, const GraspCache& cache);
+  static core::ArmKinematics kin(const core::CellDescription& c, const char* arm) {
+    if (c.armIndex(arm) < 0)
+      throw std::invalid_argument(std::string("assembly planner: the cell has no arm \"") + arm + "\"");
+    return c.arm(arm).kinematics();
+  }
+};
+
+AssemblyPlanner::Impl::Impl(const core::CellDescription& c, const core::AssemblyModel& a, const GraspCache& cache)
+    : cell(c),
+      assembly(a),
+      gripper(GripperModel::fromRobotModel(*c.arm(kArmNames[0]).model)),
+      kinematics{kin(c, kArmNames[0]), kin(c, kArmNames[1])},
+      base_world(c) {
+  const auto t0 = Clock::now();
+  for (int i = 0; i < kArmCount; ++i) home[static_cast<size_t>(i)] = cell.arm(kArmNames[i]).home_q;
+  auto analyse = [&](const core::PartModel& part, PartData& out) {
+    out.model = &part;
+    AntipodalGraspParams params;
+    params.center_of_mass = part.mass.center_of_mass;
+    out.grasps = cache.graspsFor(part.mesh, gripper, params);
+    if (out.grasps.empty()) throw std::invalid_argument("assembly planner: part " + part.name + " has no grasps");
+    PlacementParams pp;
+    pp.center_of_mass = part.mass.center_of_mass;
+    out.placements = stablePlacements(part.mesh, out.grasps, gripper, pp);
+    for (const auto& v : part.mesh.vertices) out.radius = std::max(out.radius, v.norm());
+  };
+  analyse(assembly.mating, mating);
+  // The grasp a person would use for insertion: along the insertion axis, across the body's
+  // narrower side, fingertips 1 mm behind the mating face, so the hand stays clear of the
+  // counterpart at full depth. Small connectors (USB, RJ45) often have no sampled grasp that does.
+  if (auto g = axialGrasp(assembly.mating, gripper)) {
+    mating.grasps.push_back(*g);
+    mating.axial_grasp = static_cast<int>(mating.grasps.size()) - 1;
+    PlacementParams pp;
+    pp.center_of_mass = assembly.mating.mass.center_of_mass;
+    mating.placements = stablePlacements(assembly.mating.mesh, mating.grasps, gripper, pp);
+  }
+  analyse(assembly.assembly, assembly_part);
+  grasp_analysis_s = secondsSince(t0);
+}
+
+AssemblyPlanner::AssemblyPlanner(const core::CellDescription& cell, const core::AssemblyModel& assembly,
+                                 const GraspCache& cache)
+    : impl_(std::make_unique<Impl>(cell, assembly, cache)) {}
+AssemblyPlanner::~AssemblyPlanner() = default;
+
+const core::AssemblyModel& AssemblyPlanner::assembly() const { return impl_->assembly; }
+const std::vector<StablePlacement>& AssemblyPlanner::placements(bool mating) const {
+  return mating ? impl_->mating.placements : impl_->assembly_part.placements;
+}
+const std::vector<Grasp>& AssemblyPlanner::grasps(bool mating) const {
+  return mating ? impl_->mating.grasps : impl_->assembly_part.grasps;
+}
+
+Pose AssemblyPlanner::defaultAssemblyGoal(const std::string& mating_arm, int turn) const {
+  // The parts meet between the hands in front of the torso, the insertion horizontal from the
+  // mating hand's side towards the assembly hand's: each hand then grasps its part from its own side
+  // and neither reaches over the other. `turn` rotates the goal by quarter turns about the
+  // insertion axis (the fit does not care; reachability does).
+  const Eigen::Vector3d v = impl_->assembly.insertion_direction.normalized();
+  const Eigen::Vector3d v_world(0.0, mating_arm == "left" ? -1.0 : 1.0, 0.0);
+  Pose T = Pose::Identity();
+  T.linear() = Eigen::AngleAxisd(turn * kPi / 2, v_world).toRotationMatrix() *
+               Eigen::Quaterniond::FromTwoVectors(v, v_world).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.36, 0.0, 1.20);
+  return T;
+}
+
+namespace {
+
+// One plan's working state: the collision world, limits, timing, and the search of one part.
+class JobPlanner {
+ public:
+  JobPlanner(const AssemblyPlanner::Impl& impl, const AssemblyPlannerOptions& options, Clock::time_point deadline,
+             PlanningStats& stats)
+      : impl_(impl), opt_(options), deadline_(deadline), stats_(stats), world_(impl.base_world.clone()) {
+    for (int a = 0; a < kArmCount; ++a) {
+      limits_[static_cast<size_t>(a)] = armJointLimits(impl.cell.arm(kArmNames[a]), options.max_acceleration);
+    }
+    world_.addPart(impl.assembly.mating.name, impl.assembly.mating.compound, Pose::Identity());
+    world_.addPart(impl.assembly.assembly.name, impl.assembly.assembly.compound, Pose::Identity());
+  }
+
+  CollisionWorld& world() { return world_; }
+  bool timeLeft() const { return Clock::now() < deadline_; }
+  double remaining() const { return std::chrono::duration<double>(deadline_ - Clock::now()).count(); }
+
+  double jawFor(double pad_width) const { return 2.0 * impl_.gripper.fingerOpeningForJaw(pad_width); }
+  void setJaw(int arm, double pad_width) {
+    const double w = std::clamp(jawFor(pad_width), 0.0, impl_.cell.arm(kArmNames[arm]).jaw_max_width);
+    world_.setJawWidth(kArmNames[arm], w);
+  }
+  void setArm(int arm, const Joint6& q) { world_.setArmJoints(kArmNames[arm], q); }
+
+  void allowHand(const std::string& part, int arm, bool allow) {
+    for (const char* link : kGripperLinks) {
+      const std::string obj = std::string(kArmNames[arm]) + "/" + link;
+      if (allow)
+        world_.allowCollision(part, obj);
+      else
+        world_.resetCollisionRule(part, obj);
+    }
+  }
+
+  double moveTime(int arm, const Joint6& a, const Joint6& b) const {
+    const ArmJointLimits& l = limits_[static_cast<size_t>(arm)];
+    double t = 0.0;
+    for (int j = 0; j < 6; ++j) {
+      t = std::max(t, trapezoidTime(b[j] - a[j], l.max_velocity[j] * opt_.velocity_scale,
+                                    l.max_acceleration[j] * opt_.acceleration_scale));
+    }
+    return t;
+  }
+  double linearTime(double d) const { return trapezoidTime(d, opt_.linear_speed_mps, opt_.linear_accel_mps2); }
+
+  // The IK solution for T nearest seed that is free in the world as it is set (the arm's other
+  // state restored afterwards); nothing if none.
+  std::optional<Joint6> freeIk(int arm, const Pose& T_world_tcp, const Joint6& seed, bool* reachable) {
+    std::array<Joint6, core::UrKinematics::kMaxSolutions> sols;
+    const int n = impl_.kinematics[static_cast<size_t>(arm)].solveTcp(T_world_tcp, seed, sols);
+    if (reachable) *reachable = n > 0;
+    for (int i = 0; i < n; ++i) {
+      setArm(arm, sols[static_cast<size_t>(i)]);
+      if (!world_.inCollision()) return sols[static_cast<size_t>(i)];
+    }
+    return std::nullopt;
+  }
+  // The IK solution nearest seed, collision free, and close to seed on every joint (a straight move
+  // between them stays on one IK branch).
+  std::optional<Joint6> nearIk(int arm, const Pose& T_world_tcp, const Joint6& seed) {
+    std::array<Joint6, core::UrKinematics::kMaxSolutions> sols;
+    const int n = impl_.kinematics[static_cast<size_t>(arm)].solveTcp(T_world_tcp, seed, sols);
+    if (n == 0) return std::nullopt;
+    if ((sols[0] - seed).cwiseAbs().maxCoeff() > 1.0) return std::nullopt;
+    setArm(arm, sols[0]);
+    if (world_.inCollision()) return std::nullopt;
+    return sols[0];
+  }
+
+  // ---- Plan step builders.
+  PlanStep jointStep(int arm, const std::vector<Joint6>& path, const std::string& part, const std::string& stage,
+                     const std::string& label) const {
+    PlanStep s;
+    s.kind = StepKind::JointMotion;
+    s.arm = kArmNames[arm];
+    s.part = part;
+    s.stage = stage;
+    s.label = label;
+    s.trajectory =
+        timeParameterize(path, limits_[static_cast<size_t>(arm)], opt_.velocity_scale, opt_.acceleration_scale);
+    s.duration_s = s.trajectory.duration();
+    return s;
+  }
+  PlanStep linearStep(int arm, const std::vector<Joint6>& path, const std::string& part, const std::string& stage,
+                      const std::string& label) const {
+    PlanStep s;
+    s.kind = StepKind::LinearMove;
+    s.arm = kArmNames[arm];
+    s.part = part;
+    s.stage = stage;
+    s.label = label;
+    s.linear = timeLinearPath(path, impl_.kinematics[static_cast<size_t>(arm)], limits_[static_cast<size_t>(arm)],
+                              opt_.linear_speed_mps, opt_.linear_accel_mps2);
+    s.duration_s = s.linear.duration();
+    return s;
+  }
+  PlanStep gripperStep(int arm, bool close, double width, const std::string& part, const std::string& stage,
+                       const std::string& label) const {
+    PlanStep s;
+    s.kind = close ? StepKind::GripperClose : StepKind::GripperOpen;
+    s.arm = kArmNames[arm];
+    s.part = part;
+    s.stage = stage;
+    s.label = label;
+    s.gripper_width_m = width;
+    s.gripper_force_n = close ? opt_.gripper_force_n : 0.0;
+    s.duration_s = close ? kCloseTime : kOpenTime;
+    return s;
+  }
+
+  // RRT-connect between two configurations in the world as set; a seed per motion that depends on
+  // the job seed and the motion's identity only (not the search history).
+  bool motion(int arm, const Joint6& a, const Joint6& b, std::uint64_t key, std::vector<Joint6>& path,
+              std::string& why) {
+    RrtConnectOptions o = opt_.rrt;
+    o.seed = mix(opt_.seed ^ mix(key));
+    o.time_budget_s = std::max(0.01, std::min(o.time_budget_s, remaining()));
+    const auto t0 = Clock::now();
+    MotionPlanResult r = planArmMotion(world_, kArmNames[arm], a, b, limits_[static_cast<size_t>(arm)], o);
+    stats_.motion_time_s += secondsSince(t0);
+    ++stats_.motions_planned;
+    if (!r.success) {
+      why = std::string(kArmNames[arm]) + " arm motion: " + r.failure_reason;
+      return false;
+    }
+    path = std::move(r.path);
+    return true;
+  }
+  bool linear(int arm, const Joint6& q0, const Pose& T_goal, std::vector<Joint6>& path, std::string& why) {
+    const auto t0 = Clock::now();
+    LinearMoveResult r = planLinearMove(impl_.kinematics[static_cast<size_t>(arm)], q0, T_goal,
+                                        limits_[static_cast<size_t>(arm)], &world_, kArmNames[arm]);
+    stats_.motion_time_s += secondsSince(t0);
+    if (!r.success) {
+      why = std::string(kArmNames[arm]) + " arm straight move: " + r.failure_reason;
+      return false;
+    }
+    path = std::move(r.path);
+    return true;
+  }
+
+  PartPlanOutcome solvePart(const PartProblem& problem);
+
+  // Grasps (best first) with which `arm` reaches the part at T_world_part at all (IK only): the
+  // goal's candidates, so that the graph holds grasps that can end the job.
+  std::vector<int> reachingGrasps(const PartData& D, const Pose& T_world_part, int arm) const {
+    std::vector<int> out;
+    std::array<Joint6, core::UrKinematics::kMaxSolutions> sols;
+    for (int i = 0; i < static_cast<int>(D.grasps.size()); ++i) {
+      if (impl_.kinematics[static_cast<size_t>(arm)].solveTcp(
+              T_world_part * D.grasps[static_cast<size_t>(i)].T_part_tcp, impl_.home[static_cast<size_t>(arm)], sols) >
+          0)
+        out.push_back(i);
+    }
+    return out;
+  }
+
+  const AssemblyPlanner::Impl& impl_;
+  const AssemblyPlannerOptions& opt_;
+  Clock::time_point deadline_;
+  PlanningStats& stats_;
+  CollisionWorld world_;
+  std::array<ArmJointLimits, kArmCount> limits_{};
+};
+
+// ---- Graph of one part.
+struct Graph {
+  std::vector<PartPose> poses;
+  std::vector<Node> nodes;
+  std::vector<std::vector<int>> nodes_at_pose;
+  std::map<std::pair<int, int>, std::vector<int>> nodes_of_grasp;  // (grasp, arm) -> nodes
+  std::unordered_map<std::uint64_t, bool> handover_ok;             // pair checks, memoised
+  std::set<std::pair<int, int>> deleted;                           // edges (from, to); -1 = start
+  std::map<std::pair<int, int>, std::vector<PlanStep>> realized;   // validated edges' steps
+};
+
+enum class EdgeKind { Start, Transfer, Transit, Handover };
+
+struct SearchPath {
+  std::vector<int> nodes;  // first: a node at the initial pose
+  bool found = false;
+};
+
+std::uint64_t pairKey(int a, int b) { return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint32_t>(b); }
+
+PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
+  PartPlanOutcome out;
+  const PartData& D = *P.data;
+  const std::string& part = P.part_name;
+  const std::string other_part = P.mating ? impl_.assembly.assembly.name : impl_.assembly.mating.name;
+  const double table_z = impl_.cell.table.topHeight();
+  std::mt19937_64 rng(mix(opt_.seed ^ (P.mating ? 0x11 : 0x22)));
+  std::string last_failure, motion_failure;
+
+  // World for this part: the other part where it is (on the table, or held at staging).
+  auto setOtherPart = [&]() {
+    if (P.mating) {
+      if (world_.attachedArm(other_part)) world_.detachPart(other_part);
+      world_.setPartPose(other_part, P.T_world_other_part);
+    } else {
+      setArm(P.other_arm, P.other_goal->q_grasp);
+      const Grasp& og = impl_.mating.grasps[static_cast<size_t>(P.other_grasp)];
+      setJaw(P.other_arm, og.jaw_width);
+      world_.attachPart(other_part, kArmNames[P.other_arm], og.T_part_tcp.inverse());
+    }
+  };
+  // Arms not involved wait at rest.
+  auto restArms = [&]() {
+    for (int a = 0; a < kArmCount; ++a) {
+      if (!P.mating && a == P.other_arm) continue;
+      setArm(a, P.rest[static_cast<size_t>(a)]);
+      setJaw(a, impl_.cell.arm(kArmNames[a]).jaw_max_width);
+    }
+  };
+  auto partFree = [&](const Pose& T) {
+    if (world_.attachedArm(part)) world_.detachPart(part);
+    world_.setPartPose(part, T);
+  };
+  auto partHeld = [&](int arm, const Grasp& g) { world_.attachPart(part, kArmNames[arm], g.T_part_tcp.inverse()); };
+
+  for (int build = 0; build <= opt_.max_rebuilds && timeLeft(); ++build) {
+    if (build > 0) ++stats_.rebuilds;
+    const auto tg = Clock::now();
+    Graph G;
+    // ---- Part poses.
+    G.poses.push_back({PoseKind::Initial, P.T_world_initial, "initial", -1});
+    if (P.handover) {
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      for (int h = 0; h < opt_.handover_poses; ++h) {
+        Eigen::Quaterniond q(std::normal_distribution<double>(0, 1)(rng), std::normal_distribution<double>(0, 1)(rng),
+                             std::normal_distribution<double>(0, 1)(rng), std::normal_distribution<double>(0, 1)(rng));
+        q.normalize();
+        Pose T = Pose::Identity();
+        T.linear() = q.toRotationMatrix();
+        // Part centre in front of the torso, between the hands.
+        const Eigen::Vector3d c(0.36 + 0.04 * u(rng), 0.05 * u(rng), 1.30 + 0.05 * u(rng));
+        T.translation() = c - T.linear() * D.model->mass.center_of_mass;
+        G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(h + 1), -1});
+      }
+    }
+    {
+      const int nplace = std::min<int>(opt_.max_placements, static_cast<int>(D.placements.size()));
+      std::uniform_real_distribution<double> ux(0.22, 0.40), uy(0.06, 0.28), uyaw(-kPi, kPi);
+      int k = 0;
+      for (int pl = 0; pl < nplace; ++pl) {
+        for (int i = 0; i < opt_.placement_positions; ++i) {
+          for (int attempt = 0; attempt < 20; ++attempt) {
+            const double side = (P.arms.size() == 1 ? (P.arms[0] == 0 ? 1.0 : -1.0) : (rng() & 1 ? 1.0 : -1.0));
+            const Eigen::Vector3d p(ux(rng), side * uy(rng), table_z);
+            if (P.mating && (Eigen::Vector2d(p.x(), p.y()) - P.T_world_other_part.translation().head<2>()).norm() <
+                                D.radius + P.other_radius + 0.03)
+              continue;
+            Pose T_world_table = Pose::Identity();
+            T_world_table.translation() = p;
+            T_world_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+            // 0.5 mm above the top: the part is set down, not pushed into the table.
+            Pose T = translated(T_world_table * D.placements[static_cast<size_t>(pl)].T_table_part,
+                                Eigen::Vector3d(0, 0, 0.0005));
+            G.poses.push_back({PoseKind::Placement, T, "placement " + std::to_string(++k), pl});
+            break;
+          }
+        }
+      }
+    }
+    G.poses.push_back({PoseKind::Goal, P.T_world_goal, "goal", -1});
+    const int goal_pose = static_cast<int>(G.poses.size()) - 1;
+
+    // ---- Nodes: IK-feasible, collision-free grasps at each pose.
+    setOtherPart();
+    restArms();
+    G.nodes_at_pose.assign(G.poses.size(), {});
+    std::array<int, 4> initial_counts{0, 0, 0, 0};  // tried, unreachable, in collision, table
+    std::array<int, 4> goal_counts{0, 0, 0, 0};
+    std::optional<std::string> ghost;
+    for (int pi = 0; pi < static_cast<int>(G.poses.size()) && timeLeft(); ++pi) {
+      const PartPose& pp = G.poses[static_cast<size_t>(pi)];
+      std::vector<int> usable;
+      if (pp.onTable()) {
+        const Pose T_table_part = impl_.cell.table.T_world_top.inverse() * pp.T_world_part;
+        // In the table frame (top at z = 0), the part at its true height.
+        usable = graspsClearOfTable(T_table_part, D.grasps, impl_.gripper, 0.002);
+        std::sort(usable.begin(), usable.end());
+      }
+      if (pp.kind == PoseKind::Goal && P.mating) {
+        // The assembly part at its goal, as a ghost: the mating hand must clear it at full insertion.
+        ghost = impl_.assembly.assembly.name + "@goal";
+        world_.addPart(*ghost, impl_.assembly.assembly.compound,
+                       P.T_world_assembled * impl_.assembly.T_assembly_mating.inverse());
+        world_.allowCollision(*ghost, part);
+      }
+      const std::vector<int>& arms = pp.kind == PoseKind::Goal ? P.goal_arms : P.arms;
+      for (int gi : D.graph_grasps) {
+        const Grasp& g = D.grasps[static_cast<size_t>(gi)];
+        if (pp.onTable() && !std::binary_search(usable.begin(), usable.end(), gi)) {
+          if (pp.kind == PoseKind::Initial) ++initial_counts[3];
+          continue;
+        }
+        for (int arm : arms) {
+          restArms();
+          if (!P.mating) setOtherPart();
+          const Pose T_tcp = pp.T_world_part * g.T_part_tcp;
+          Node n;
+          n.pose = pi;
+          n.grasp = gi;
+          n.arm = arm;
+          auto& counts = pp.kind == PoseKind::Goal ? goal_counts : initial_counts;
+          const bool count = pp.kind == PoseKind::Initial || pp.kind == PoseKind::Goal;
+          if (count) ++counts[0];
+          bool reachable = false;
+          std::optional<Joint6> q;
+          if (pp.onTable()) {
+            // At the grasp with the jaw open for the approach, the part free between the fingers.
+            partFree(pp.T_world_part);
+            setJaw(arm, g.approach_width);
+            allowHand(part, arm, true);
+            q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
+            allowHand(part, arm, false);
+            if (q) {
+              n.q_grasp = *q;
+              auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
+              if (!pre)
+                q.reset();
+              else
+                n.q_pre = *pre;
+            }
+            if (q) {
+              setArm(arm, n.q_grasp);
+              setJaw(arm, g.jaw_width);
+              partHeld(arm, g);
+              auto lift = nearIk(arm, translated(T_tcp, Eigen::Vector3d(0, 0, opt_.lift_distance_m)), n.q_grasp);
+              partFree(pp.T_world_part);
+              if (!lift)
+                q.reset();
+              else
+                n.q_lift = *lift;
+            }
+          } else {
+            // Held in the air: the part in the hand (it follows each IK candidate); the approach
+            // pose clear of the part standing still.
+            setJaw(arm, g.jaw_width);
+            partHeld(arm, g);
+            q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
+            if (q && pp.kind == PoseKind::Handover) {
+              n.q_grasp = *q;
+              setArm(arm, n.q_grasp);
+              partFree(pp.T_world_part);
+              setJaw(arm, g.approach_width);
+              auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
+              if (!pre)
+                q.reset();
+              else
+                n.q_pre = *pre;
+            } else if (q) {
+              n.q_grasp = *q;
+            }
+            if (q && pp.kind == PoseKind::Goal && P.mating) {
+              // Straight descent to pre-assembly and on to full insertion, the hand clear of the ghost.
+              setArm(arm, n.q_grasp);
+              setJaw(arm, g.jaw_width);
+              partHeld(arm, g);
+              std::string why;
+              std::vector<Joint6> descent, insert;
+              if (linear(arm, n.q_grasp, P.T_world_preassembly * g.T_part_tcp, descent, why) &&
+                  linear(arm, descent.back(), P.T_world_assembled * g.T_part_tcp, insert, why)) {
+                n.descent = std::move(descent);
+                n.q_inserted = insert.back();
+              } else {
+                q.reset();
+              }
+            }
+            if (q && pp.kind == PoseKind::Goal && !P.mating) {
+              // The mating arm descends and inserts next to this hand: check its way down.
+              setArm(arm, n.q_grasp);
+              setJaw(arm, g.jaw_width);
+              partHeld(arm, g);
+              world_.allowCollision(part, other_part);
+              std::vector<Joint6> way = P.other_goal->descent;
+              way.push_back(P.other_goal->q_inserted);
+              for (const Joint6& qo : way) {
+                setArm(P.other_arm, qo);
+                if (world_.inCollision()) {
+                  q.reset();
+                  break;
+                }
+              }
+              world_.resetCollisionRule(part, other_part);
+              setOtherPart();
+            }
+          }
+          if (!q) {
+            if (count) ++counts[reachable ? 2 : 1];
+            continue;
+          }
+          n.valid = true;
+          G.nodes.push_back(n);
+        }
+      }
+      if (ghost) {
+        world_.removePart(*ghost);
+        ghost.reset();
+      }
+    }
+    partFree(P.T_world_initial);
+    restArms();
+    for (int i = 0; i < static_cast<int>(G.nodes.size()); ++i) {
+      const Node& n = G.nodes[static_cast<size_t>(i)];
+      G.nodes_at_pose[static_cast<size_t>(n.pose)].push_back(i);
+      G.nodes_of_grasp[{n.grasp, n.arm}].push_back(i);
+    }
+    stats_.graph_time_s += secondsSince(tg);
+    stats_.graph_nodes += static_cast<int>(G.nodes.size());
+    if (std::getenv("TWINSERT_PLAN_DEBUG")) {
+      std::fprintf(stderr, "[plan] %s build %d: %zu nodes;", part.c_str(), build, G.nodes.size());
+      for (size_t pi = 0; pi < G.poses.size(); ++pi)
+        std::fprintf(stderr, " %s:%zu", G.poses[pi].name.c_str(), G.nodes_at_pose[pi].size());
+      std::fprintf(stderr, "\n");
+    }
+    if (G.nodes_at_pose[0].empty()) {
+      std::ostringstream s;
+      s << "no IK-feasible collision-free grasp of " << part << " at its initial pose (" << D.graph_grasps.size()
+        << " grasps: " << initial_counts[3] << " blocked by the table; of " << initial_counts[0]
+        << " arm-grasp pairs left, " << initial_counts[1] << " unreachable, " << initial_counts[2] << " in collision)";
+      out.failure_reason = s.str();
+      return out;  // the initial pose does not change with resampling
+    }
+    if (G.nodes_at_pose[static_cast<size_t>(goal_pose)].empty()) {
+      std::ostringstream s;
+      s << "no IK-feasible collision-free grasp of " << part << " at its goal pose (of " << goal_counts[0]
+        << " arm-grasp pairs, " << goal_counts[1] << " unreachable, " << goal_counts[2]
+        << " in collision or blocked on the way to insertion)";
+      out.failure_reason = s.str();
+      return out;
+    }
+
+    // ---- Edges and costs.
+    auto tableOf = [&](int node) {
+      return G.poses[static_cast<size_t>(G.nodes[static_cast<size_t>(node)].pose)].onTable();
+    };
+    auto grasp = [&](int node) -> const Grasp& {
+      return D.grasps[static_cast<size_t>(G.nodes[static_cast<size_t>(node)].grasp)];
+    };
+    auto closingAngle = [&](int a, int b) {
+      const double c = std::abs(grasp(a).T_part_tcp.linear().col(1).dot(grasp(b).T_part_tcp.linear().col(1)));
+      return std::acos(std::min(1.0, c));
+    };
+    const double perp_min = kPi / 2 - opt_.perpendicular_tolerance_rad;
+    auto handoverValid = [&](int a, int b) {
+      const auto key = pairKey(std::min(a, b), std::max(a, b));
+      auto it = G.handover_ok.find(key);
+      if (it != G.handover_ok.end()) return it->second;
+      const Node& na = G.nodes[static_cast<size_t>(a)];
+      const Node& nb = G.nodes[static_cast<size_t>(b)];
+      const Grasp& ga = grasp(a);
+      const Grasp& gb = grasp(b);
+      bool ok = true;
+      // a holds; b at its grasp (hands both on the part), then b approaching, then a retreating.
+      setArm(na.arm, na.q_grasp);
+      setJaw(na.arm, ga.jaw_width);
+      partHeld(na.arm, ga);
+      setArm(nb.arm, nb.q_grasp);
+      setJaw(nb.arm, gb.jaw_width);
+      allowHand(part, nb.arm, true);
+      ok = !world_.inCollision();
+      allowHand(part, nb.arm, false);
+      if (ok) {
+        setArm(nb.arm, nb.q_pre);
+        setJaw(nb.arm, gb.approach_width);
+        ok = !world_.inCollision();
+      }
+      if (ok) {
+        setArm(nb.arm, nb.q_grasp);
+        setJaw(nb.arm, gb.jaw_width);
+        partHeld(nb.arm, gb);
+        setArm(na.arm, na.q_pre);
+        setJaw(na.arm, ga.approach_width);
+        ok = !world_.inCollision();
+      }
+      partFree(P.T_world_initial);
+      restArms();
+      G.handover_ok[key] = ok;
+      return ok;
+    };
+    auto entryQ = [&](int node) -> const Joint6& {
+      const Node& n = G.nodes[static_cast<size_t>(node)];
+      return tableOf(node) ? n.q_lift : n.q_grasp;
+    };
+    const int goal_arm_ok_mask = [&] {
+      int m = 0;
+      for (int a : P.goal_arms) m |= 1 << a;
+      return m;
+    }();
+    const bool need_perp = P.require_perpendicular && P.handover;
+
+    // Costs of the edges (execution-time estimates); -1 = start.
+    auto edgeCost = [&](int from, int to, EdgeKind kind) {
+      const Node& b = G.nodes[static_cast<size_t>(to)];
+      const Grasp& gb = grasp(to);
+      (void)gb;
+      switch (kind) {
+        case EdgeKind::Start:
+          return moveTime(b.arm, P.rest[static_cast<size_t>(b.arm)], b.q_pre) + linearTime(opt_.approach_distance_m) +
+                 kCloseTime;
+        case EdgeKind::Transfer: {
+          const Node& a = G.nodes[static_cast<size_t>(from)];
+          double c = moveTime(a.arm, entryQ(from), entryQ(to));
+          if (tableOf(from)) c += linearTime(opt_.lift_distance_m);
+          if (tableOf(to)) c += linearTime(opt_.lift_distance_m);
+          return c;
+        }
+        case EdgeKind::Transit: {
+          const Node& a = G.nodes[static_cast<size_t>(from)];
+          double c = kOpenTime + 2.0 * linearTime(opt_.approach_distance_m) + kCloseTime;
+          if (a.arm == b.arm)
+            c += moveTime(a.arm, a.q_pre, b.q_pre);
+          else
+            c += moveTime(a.arm, a.q_pre, P.rest[static_cast<size_t>(a.arm)]) +
+                 moveTime(b.arm, P.rest[static_cast<size_t>(b.arm)], b.q_pre);
+          return c;
+        }
+        case EdgeKind::Handover: {
+          const Node& a = G.nodes[static_cast<size_t>(from)];
+          return moveTime(b.arm, P.rest[static_cast<size_t>(b.arm)], b.q_pre) + kCloseTime + kOpenTime +
+                 2.0 * linearTime(opt_.approach_distance_m) +
+                 moveTime(a.arm, a.q_pre, P.rest[static_cast<size_t>(a.arm)]);
+        }
+      }
+      return 0.0;
+    };
+
+    // Dijkstra over (node, has perpendicular handover); the start is a virtual node.
+    auto search = [&]() {
+      const auto ts = Clock::now();
+      ++stats_.searches;
+      const int N = static_cast<int>(G.nodes.size());
+      std::vector<double> dist(static_cast<size_t>(2 * N), std::numeric_limits<double>::infinity());
+      std::vector<int> prev(static_cast<size_t>(2 * N), -2);
+      using Item = std::pair<double, int>;
+      std::priority_queue<Item, std::vector<Item>, std::greater<>> pq;
+      auto relax = [&](int from_state, int to_node, int flag, double cost) {
+        const int s = to_node * 2 + flag;
+        const double d = (from_state < 0 ? 0.0 : dist[static_cast<size_t>(from_state)]) + cost;
+        if (d < dist[static_cast<size_t>(s)]) {
+          dist[static_cast<size_t>(s)] = d;
+          prev[static_cast<size_t>(s)] = from_state;
+          pq.push({d, s});
+        }
+      };
+      for (int n : G.nodes_at_pose[0]) {
+        if (!G.nodes[static_cast<size_t>(n)].valid || G.deleted.count({-1, n})) continue;
+        relax(-1, n, 0, edgeCost(-1, n, EdgeKind::Start));
+      }
+      int found = -1;
+      while (!pq.empty()) {
+        const auto [d, s] = pq.top();
+        pq.pop();
+        if (d > dist[static_cast<size_t>(s)]) continue;
+        const int u = s / 2, flag = s % 2;
+        const Node& nu = G.nodes[static_cast<size_t>(u)];
+        if (nu.pose == goal_pose) {
+          if ((!need_perp || flag) && (goal_arm_ok_mask & (1 << nu.arm))) {
+            found = s;
+            break;
+          }
+          continue;  // nothing leaves the goal
+        }
+        // Transfer: same grasp and arm to any other pose (not back to the initial one).
+        for (int v : G.nodes_of_grasp[{nu.grasp, nu.arm}]) {
+          const Node& nv = G.nodes[static_cast<size_t>(v)];
+          if (v == u || nv.pose == 0 || nv.pose == nu.pose || !nv.valid || G.deleted.count({u, v})) continue;
+          relax(s, v, flag, edgeCost(u, v, EdgeKind::Transfer));
+        }
+        const PartPose& pu = G.poses[static_cast<size_t>(nu.pose)];
+        if (pu.onTable()) {
+          for (int v : G.nodes_at_pose[static_cast<size_t>(nu.pose)]) {
+            if (v == u || !G.nodes[static_cast<size_t>(v)].valid || G.deleted.count({u, v})) continue;
+            relax(s, v, flag, edgeCost(u, v, EdgeKind::Transit));
+          }
+        } else if (pu.kind == PoseKind::Handover) {
+          for (int v : G.nodes_at_pose[static_cast<size_t>(nu.pose)]) {
+            const Node& nv = G.nodes[static_cast<size_t>(v)];
+            if (nv.arm == nu.arm || !nv.valid || G.deleted.count({u, v})) continue;
+            const int f = flag | (closingAngle(u, v) >= perp_min ? 1 : 0);
+            // The pair check is the costly part: only for edges that could improve a distance.
+            if (dist[static_cast<size_t>(s)] + edgeCost(u, v, EdgeKind::Handover) >=
+                dist[static_cast<size_t>(v * 2 + f)])
+              continue;
+            if (!handoverValid(u, v)) continue;
+            relax(s, v, f, edgeCost(u, v, EdgeKind::Handover));
+          }
+        }
+      }
+      SearchPath path;
+      if (found >= 0) {
+        path.found = true;
+        for (int s = found; s >= 0; s = prev[static_cast<size_t>(s)]) path.nodes.push_back(s / 2);
+        std::reverse(path.nodes.begin(), path.nodes.end());
+      }
+      stats_.search_time_s += secondsSince(ts);
+      return path;
+    };
+
+    // ---- Realise an edge into steps, in the world state the edge implies.
+    int regrasp_index = 0;
+    auto realize = [&](int from, int to, EdgeKind kind, const std::string& stage, std::vector<PlanStep>& steps,
+                       std::string& why) -> bool {
+      const Node& b = G.nodes[static_cast<size_t>(to)];
+      const Grasp& gb = grasp(to);
+      const PartPose& pb = G.poses[static_cast<size_t>(b.pose)];
+      const std::uint64_t key = mix(pairKey(from + 1, to) ^ (static_cast<std::uint64_t>(build) << 56));
+      std::vector<Joint6> path;
+      setOtherPart();
+      restArms();
+      auto pickUp = [&](int arm, const Joint6& q_from, const std::string& label) {
+        // Approach a part standing still (on the table, or held by the other hand).
+        setJaw(arm, gb.approach_width);
+        steps.push_back(gripperStep(arm, false,
+                                    std::min(gb.approach_width, impl_.cell.arm(kArmNames[arm]).jaw_max_width), part,
+                                    stage, "open for " + label));
+        if (!motion(arm, q_from, b.q_pre, key ^ 1, path, why)) return false;
+        steps.push_back(jointStep(arm, path, part, stage, "to above " + label));
+        if (!linear(arm, b.q_pre, pb.T_world_part * gb.T_part_tcp, path, why)) return false;
+        steps.push_back(linearStep(arm, path, part, stage, "approach " + label));
+        steps.push_back(gripperStep(arm, true, gb.jaw_width, part, stage, "close on " + label));
+        return true;
+      };
+      if (kind == EdgeKind::Start) {
+        partFree(pb.T_world_part);
+        return pickUp(b.arm, P.rest[static_cast<size_t>(b.arm)], part + " at its " + pb.name + " pose");
+      }
+      const Node& a = G.nodes[static_cast<size_t>(from)];
+      const Grasp& ga = grasp(from);
+      const PartPose& pa = G.poses[static_cast<size_t>(a.pose)];
+      if (kind == EdgeKind::Transfer) {
+        setArm(a.arm, a.q_grasp);
+        setJaw(a.arm, ga.jaw_width);
+        partHeld(a.arm, ga);
+        Joint6 q = a.q_grasp;
+        if (pa.onTable()) {
+          world_.allowCollision(part, "table");
+          const bool ok = linear(
+              a.arm, a.q_grasp,
+              translated(pa.T_world_part * ga.T_part_tcp, Eigen::Vector3d(0, 0, opt_.lift_distance_m)), path, why);
+          world_.resetCollisionRule(part, "table");
+          if (!ok) return false;
+          steps.push_back(linearStep(a.arm, path, part, stage, "lift " + part));
+          q = path.back();
+        }
+        if (!motion(a.arm, q, entryQ(to), key ^ 2, path, why)) return false;
+        steps.push_back(jointStep(a.arm, path, part, stage, "carry " + part + " to its " + pb.name + " pose"));
+        if (pb.onTable()) {
+          setArm(a.arm, b.q_lift);
+          world_.allowCollision(part, "table");
+          const bool ok = linear(a.arm, b.q_lift, pb.T_world_part * gb.T_part_tcp, path, why);
+          world_.resetCollisionRule(part, "table");
+          if (!ok) return false;
+          steps.push_back(linearStep(a.arm, path, part, stage, "set " + part + " down"));
+        }
+        return true;
+      }
+      if (kind == EdgeKind::Transit) {
+        // Let go, back off, and take the new grasp (with the other hand if it is another arm).
+        partFree(pa.T_world_part);
+        steps.push_back(gripperStep(a.arm, false, ga.approach_width, part, stage, "release " + part));
+        setArm(a.arm, a.q_grasp);
+        setJaw(a.arm, ga.approach_width);
+        if (!linear(a.arm, a.q_grasp, backedOff(pa.T_world_part * ga.T_part_tcp, opt_.approach_distance_m), path, why))
+          return false;
+        steps.push_back(linearStep(a.arm, path, part, stage, "retreat from " + part));
+        Joint6 q_from = path.back();
+        if (a.arm != b.arm) {
+          if (!motion(a.arm, q_from, P.rest[static_cast<size_t>(a.arm)], key ^ 3, path, why)) return false;
+          steps.push_back(jointStep(a.arm, path, part, stage, "back to rest"));
+          setArm(a.arm, P.rest[static_cast<size_t>(a.arm)]);
+          q_from = P.rest[static_cast<size_t>(b.arm)];
+        }
+        return pickUp(b.arm, q_from, part + " at its " + pb.name + " pose");
+      }
+      // Handover: the receiving hand comes in, closes, the giving hand opens and leaves.
+      setArm(a.arm, a.q_grasp);
+      setJaw(a.arm, ga.jaw_width);
+      partHeld(a.arm, ga);
+      if (!pickUp(b.arm, P.rest[static_cast<size_t>(b.arm)], part + " held by the " + kArmNames[a.arm] + " hand"))
+        return false;
+      setArm(b.arm, b.q_grasp);
+      setJaw(b.arm, gb.jaw_width);
+      partHeld(b.arm, gb);
+      steps.push_back(gripperStep(a.arm, false, ga.approach_width, part, stage, "hand over " + part));
+      setJaw(a.arm, ga.approach_width);
+      if (!linear(a.arm, a.q_grasp, backedOff(pa.T_world_part * ga.T_part_tcp, opt_.approach_distance_m), path, why))
+        return false;
+      steps.push_back(linearStep(a.arm, path, part, stage, "retreat after the handover"));
+      if (!motion(a.arm, path.back(), P.rest[static_cast<size_t>(a.arm)], key ^ 4, path, why)) return false;
+      steps.push_back(jointStep(a.arm, path, part, stage, "back to rest"));
+      return true;
+    };
+
+    // ---- Search, realise, backtrack.
+    while (timeLeft()) {
+      SearchPath sp = search();
+      if (!sp.found) {
+        last_failure = "no grasp sequence for " + part + (need_perp ? " with a perpendicular handover" : "") +
+                       (motion_failure.empty() ? "" : " (last motion failure: " + motion_failure + ")");
+        break;
+      }
+      std::vector<PlanStep> steps;
+      std::vector<GraspUse> uses;
+      bool ok = true;
+      regrasp_index = 0;
+      int handovers = 0, placements = 0;
+      double best_angle = -1.0;
+      const std::string prefix = P.mating ? "mating: " : "assembly: ";
+      for (size_t i = 0; i < sp.nodes.size() && ok; ++i) {
+        const int to = sp.nodes[i];
+        const int from = i == 0 ? -1 : sp.nodes[i - 1];
+        const Node& nb = G.nodes[static_cast<size_t>(to)];
+        EdgeKind kind = EdgeKind::Start;
+        if (from >= 0) {
+          const Node& na = G.nodes[static_cast<size_t>(from)];
+          if (na.pose != nb.pose)
+            kind = EdgeKind::Transfer;
+          else
+            kind = G.poses[static_cast<size_t>(na.pose)].onTable() ? EdgeKind::Transit : EdgeKind::Handover;
+        }
+        std::string stage;
+        if (kind == EdgeKind::Start) {
+          stage = prefix + (P.mating ? "pick-up" : "grasp");
+        } else if (kind == EdgeKind::Transfer) {
+          if (nb.pose == goal_pose) {
+            stage = prefix + "goal";
+          } else {
+            stage = prefix + "regrasp " + std::to_string(regrasp_index + 1);
+          }
+        } else {
+          stage = prefix + "regrasp " + std::to_string(++regrasp_index);
+          if (kind == EdgeKind::Handover) {
+            ++handovers;
+            best_angle = std::max(best_angle, closingAngle(from, to));
+          } else {
+            ++placements;
+          }
+        }
+        if (kind == EdgeKind::Start || kind == EdgeKind::Transit || kind == EdgeKind::Handover) {
+          GraspUse use;
+          use.part = part;
+          use.arm = kArmNames[nb.arm];
+          use.at = G.poses[static_cast<size_t>(nb.pose)].name;
+          use.T_part_tcp = D.grasps[static_cast<size_t>(nb.grasp)].T_part_tcp;
+          use.jaw_width_m = D.grasps[static_cast<size_t>(nb.grasp)].jaw_width;
+          uses.push_back(use);
+        }
+        auto cached = G.realized.find({from, to});
+        if (cached != G.realized.end()) {
+          for (PlanStep s : cached->second) {
+            s.stage = stage;
+            steps.push_back(std::move(s));
+          }
+          continue;
+        }
+        std::vector<PlanStep> edge_steps;
+        std::string why;
+        if (!timeLeft() || !realize(from, to, kind, stage, edge_steps, why)) {
+          ok = false;
+          if (!timeLeft()) {
+            last_failure = "time budget spent";
+            break;
+          }
+          motion_failure = why;
+          G.deleted.insert({from, to});
+          ++stats_.edges_deleted;
+          break;
+        }
+        G.realized[{from, to}] = edge_steps;
+        for (auto& s : edge_steps) steps.push_back(std::move(s));
+      }
+      restArms();
+      partFree(P.T_world_initial);
+      if (!ok) {
+        if (last_failure == "time budget spent") break;
+        continue;
+      }
+      out.success = true;
+      out.steps = std::move(steps);
+      out.grasps = std::move(uses);
+      out.goal = G.nodes[static_cast<size_t>(sp.nodes.back())];
+      out.handovers = handovers;
+      out.placements = placements;
+      out.best_handover_angle = best_angle;
+      stats_.graph_edges += static_cast<int>(G.realized.size());
+      return out;
+    }
+    if (!timeLeft()) break;
+  }
+  out.failure_reason = last_failure.empty()
+                           ? "time budget of " + std::to_string(opt_.time_budget_s) + " s spent planning " + part
+                           : last_failure;
+  if (!timeLeft() && last_failure.find("time budget") == std::string::npos)
+    out.failure_reason += " (time budget of " + std::to_string(opt_.time_budget_s) + " s spent)";
+  return out;
+}
+
+}  // namespace
+
+AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
+                                         const AssemblyPlannerOptions& options) const {
+  checkOptions(options);
+  const auto t0 = Clock::now();
+  const auto deadline =
+      t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.time_budget_s));
+  AssemblyPlanResult result;
+  const Impl& I = *impl_;
+  result.stats.grasp_analysis_time_s = I.grasp_analysis_s;
+
+  std::array<Joint6, kArmCount> start{request.q_left_start.value_or(I.home[0]),
+                                      request.q_right_start.value_or(I.home[1])};
+
+  // The arm whose side of the table the assembly part lies on carries it (it has to reach it).
+  std::vector<int> order;
+  if (options.mating_arm.empty()) {
+    const bool assembly_on_left = request.T_world_assembly_initial.translation().y() > 0.0;
+    order = assembly_on_left ? std::vector<int>{1, 0} : std::vector<int>{0, 1};
+  } else {
+    order = {options.mating_arm == "left" ? 0 : 1};
+  }
+  using Perp = AssemblyPlannerOptions::Perpendicular;
+  struct Attempt {
+    int mating_arm, turn;
+    bool perpendicular;
+  };
+  std::vector<Attempt> attempts;
+  for (bool perp : {true, false}) {
+    if (perp && options.perpendicular_handover == Perp::Off) continue;
+    if (!perp && options.perpendicular_handover == Perp::Required) continue;
+    for (int turn = 0; turn < (request.T_world_assembly_goal ? 1 : 4); ++turn)
+      for (int arm : order) attempts.push_back({arm, turn, perp});
+  }
+  std::string failures;
+  PlanningStats stats;
+  for (const auto& [mating_arm, turn, perpendicular] : attempts) {
+    const Pose T_goal = request.T_world_assembly_goal.value_or(defaultAssemblyGoal(kArmNames[mating_arm], turn));
+    const Pose T_pre = T_goal * I.assembly.preAssemblyPose();
+    const Pose T_staging =
+        T_goal * I.assembly.preAssemblyPose(I.assembly.pre_assembly_offset + options.staging_offset_m);
+    const Pose T_assembled = T_goal * I.assembly.T_assembly_mating;
+    const std::string attempt = "with the " + std::string(kArmNames[mating_arm]) + " arm holding the mating part" +
+                                (request.T_world_assembly_goal ? "" : " and goal turn " + std::to_string(turn)) +
+                                (perpendicular ? "" : " without a perpendicular handover");
+    JobPlanner jp(I, options, deadline, stats);
+    const int assembly_arm = 1 - mating_arm;
+    // Mating part: both arms, handover, ends with mating_arm at the staging pose.
+    PartProblem M;
+    M.mating = true;
+    M.part_name = I.assembly.mating.name;
+    PartData mating = I.mating;
+    mating.graph_grasps =
+        graphGrasps(mating.grasps, mating.placements,
+                    graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_mating_initial,
+                                       mating.grasps, I.gripper, 0.002),
+                    jp.reachingGrasps(mating, T_staging, mating_arm), options.graph_grasps, options.max_placements);
+    mating.graph_grasps = withAxial(std::move(mating.graph_grasps), mating.axial_grasp);
+    M.data = &mating;
+    M.arms = {0, 1};
+    M.goal_arms = {mating_arm};
+    M.handover = true;
+    M.require_perpendicular = perpendicular;
+    M.rest = start;
+    M.T_world_initial = request.T_world_mating_initial;
+    M.T_world_goal = T_staging;
+    M.T_world_preassembly = T_pre;
+    M.T_world_assembled = T_assembled;
+    M.T_world_other_part = request.T_world_assembly_initial;
+    M.other_radius = I.assembly_part.radius;
+    PartPlanOutcome mo = jp.solvePart(M);
+    if (!mo.success) {
+      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + mo.failure_reason;
+      result.stats = stats;
+      if (!jp.timeLeft()) break;
+      continue;
+    }
+    // Assembly part: the other arm alone, pick-and-place regrasp, the mating arm waiting at staging.
+    PartProblem A;
+    A.mating = false;
+    A.part_name = I.assembly.assembly.name;
+    PartData assembly_data = I.assembly_part;
+    assembly_data.graph_grasps = graphGrasps(
+        assembly_data.grasps, assembly_data.placements,
+        graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_assembly_initial, assembly_data.grasps,
+                           I.gripper, 0.002),
+        jp.reachingGrasps(assembly_data, T_goal, assembly_arm), options.graph_grasps, options.max_placements);
+    A.data = &assembly_data;
+    A.arms = {assembly_arm};
+    A.goal_arms = {assembly_arm};
+    A.handover = options.assembly_part_handover;
+    A.require_perpendicular = false;
+    A.rest = start;
+    A.T_world_initial = request.T_world_assembly_initial;
+    A.T_world_goal = T_goal;
+    A.other_arm = mating_arm;
+    A.other_grasp = mo.goal.grasp;
+    A.other_goal = &mo.goal;
+    PartPlanOutcome ao = jp.solvePart(A);
+    if (!ao.success) {
+      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + ao.failure_reason;
+      result.stats = stats;
+      if (!jp.timeLeft()) break;
+      continue;
+    }
+    Plan& plan = result.plan;
+    plan.assembly = I.assembly.name;
+    plan.mating_part = I.assembly.mating.name;
+    plan.assembly_part = I.assembly.assembly.name;
+    plan.mating_arm = kArmNames[mating_arm];
+    plan.assembly_arm = kArmNames[assembly_arm];
+    plan.T_world_assembly_goal = T_goal;
+    plan.T_world_mating_preassembly = T_pre;
+    plan.insertion_direction_world = (T_goal.linear() * I.assembly.insertion_direction).normalized();
+    plan.approach_distance_m = I.assembly.pre_assembly_offset - I.assembly.insertion_depth;
+    plan.insertion_depth_m = I.assembly.insertion_depth;
+    plan.depth_tolerance_m =
+        I.assembly.mating.success_tolerance.axial > 0.0 ? I.assembly.mating.success_tolerance.axial : 0.0005;
+    plan.steps = std::move(mo.steps);
+    for (auto& s : ao.steps) plan.steps.push_back(std::move(s));
+    // The mating arm descends to pre-assembly beside the assembly hand.
+    plan.steps.push_back(jp.linearStep(mating_arm, mo.goal.descent, plan.mating_part, "mating: descend",
+                                       "down to the pre-assembly pose"));
+    PlanStep ins;
+    ins.kind = StepKind::Insertion;
+    ins.arm = plan.mating_arm;
+    ins.part = plan.mating_part;
+    ins.stage = "insertion";
+    ins.label = "compliant insertion";
+    plan.steps.push_back(ins);
+    plan.grasps = std::move(mo.grasps);
+    for (auto& g : ao.grasps) plan.grasps.push_back(std::move(g));
+    plan.handovers = mo.handovers + ao.handovers;
+    plan.placements = mo.placements + ao.placements;
+    plan.best_handover_angle_rad = mo.best_handover_angle;
+    plan.perpendicular_handover = mo.best_handover_angle >= kPi / 2 - options.perpendicular_tolerance_rad - 1e-9;
+    if (!perpendicular && options.perpendicular_handover == Perp::Preferred)
+      plan.warnings.push_back("no grasp sequence with a perpendicular handover of " + plan.mating_part +
+                              " was found (" + failures + "); planned without that constraint");
+    for (const PlanStep& s : plan.steps) {
+      if (plan.stages.empty() || plan.stages.back().name != s.stage) plan.stages.push_back({s.stage, 0.0, 0});
+      plan.stages.back().estimated_time_s += s.duration_s;
+      ++plan.stages.back().steps;
+    }
+    result.success = true;
+    result.stats = stats;
+    break;
+  }
+  if (!result.success)
+    result.failure_reason = failures.empty() ? "time budget spent before planning started" : failures;
+  result.stats.grasp_analysis_time_s = I.grasp_analysis_s;
+  result.stats.total_time_s = secondsSince(t0);
+  return result;
+}
+
+TablePoses sampleTablePoses(const AssemblyPlanner& planner, const core::CellDescription& cell, std::uint64_t seed) {
+  std::mt19937_64 rng(mix(seed ^ 0x7ab1e));
+  const core::AssemblyModel& A = planner.assembly();
+  std::uniform_real_distribution<double> ux(0.22, 0.38), uy(0.08, 0.24), uyaw(-kPi, kPi);
+  const GripperModel gripper = GripperModel::fromRobotModel(*cell.arm("left").model);
+  std::array<core::ArmKinematics, kArmCount> kin{cell.arm("left").kinematics(), cell.arm("right").kinematics()};
+  auto radius = [](const core::PartModel& p) {
+    double r = 0.0;
+    for (const auto& v : p.mesh.vertices) r = std::max(r, v.norm());
+    return r;
+  };
+  const double r_m = radius(A.mating), r_a = radius(A.assembly);
+  // A pose is kept when some arm reaches some usable grasp there (top-down reach varies with yaw).
+  auto reachable = [&](const Pose& T_world_part, bool mating) {
+    const auto& grasps = planner.grasps(mating);
+    const Pose T_table_part = cell.table.T_world_top.inverse() * T_world_part;
+    for (int gi : graspsClearOfTable(T_table_part, grasps, gripper, 0.002)) {
+      for (int a = 0; a < kArmCount; ++a) {
+        if (!kin[static_cast<size_t>(a)]
+                 .solveTcp(T_world_part * grasps[static_cast<size_t>(gi)].T_part_tcp,
+                           cell.arms[static_cast<size_t>(a)].home_q)
+                 .empty())
+          return true;
+      }
+    }
+    return false;
+  };
+  TablePoses out;
+  const double side = rng() & 1 ? 1.0 : -1.0;  // mating part on this side, the assembly part on the other
+  for (int which = 0; which < 2; ++which) {
+    const bool mating = which == 0;
+    const auto& places = planner.placements(mating);
+    if (places.empty()) throw std::invalid_argument("sampleTablePoses: a part has no stable placement");
+    for (int attempt = 0;; ++attempt) {
+      if (attempt > 200)
+        throw std::runtime_error("sampleTablePoses: no reachable table pose found for " +
+                                 (mating ? A.mating.name : A.assembly.name));
+      const int pl = static_cast<int>(rng() % std::min<size_t>(places.size(), 4));
+      Pose T_table = Pose::Identity();
+      T_table.translation() = Eigen::Vector3d(ux(rng), (mating ? side : -side) * uy(rng), cell.table.topHeight());
+      T_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      const Pose T = T_table * places[static_cast<size_t>(pl)].T_table_part;
+      if (!mating && (T.translation().head<2>() - out.T_world_mating.translation().head<2>()).norm() < r_m + r_a + 0.03)
+        continue;
+      if (!reachable(T, mating)) continue;
+      (mating ? out.T_world_mating : out.T_world_assembly) = T;
+      (mating ? out.mating_placement : out.assembly_placement) = pl;
+      break;
+    }
+  }
+  return out;
+}
+
+}  // namespace twinsert::planning
