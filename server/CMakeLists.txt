@@ -12,7 +12,8 @@ add_library(twinsert_server
   src/journal.cpp
   src/log.cpp
   src/mock_cell.cpp
-  src/server.cpp)
+  src/server.cpp
+  src/planning_service.cpp)
 add_library(twinsert::server ALIAS twinsert_server)
 target_include_directories(twinsert_server PUBLIC include)
 target_include_directories(twinsert_server SYSTEM PUBLIC ${ASIO_INCLUDE_DIR})
@@ -20,7 +21,7 @@ target_compile_definitions(twinsert_server
   PUBLIC ASIO_STANDALONE ASIO_NO_DEPRECATED
   PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}" TWINSERT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(twinsert_server
-  PUBLIC twinsert::protocol twinsert::core twinsert::compliance Threads::Threads
+  PUBLIC twinsert::protocol twinsert::core twinsert::compliance twinsert::planning_tamp Threads::Threads
   PRIVATE twinsert_warnings)
 
 # The twin backend is built when twin/ is part of the build (its target is defined before server/).

@@ -137,7 +137,49 @@ void ControlLoop::run() {
   log_.info("control_loop_stopped", "cycles", cycle_, "missed_cycles", missed_);
 }
 
+namespace {
+Json executionToJson(const planning::ExecutionResult& r) {
+  Json steps = Json::array();
+  for (const auto& s : r.steps)
+    steps.push_back({{"index", s.index},
+                     {"kind", s.kind},
+                     {"arm", s.arm},
+                     {"stage", s.stage},
+                     {"label", s.label},
+                     {"started_s", s.started_s},
+                     {"duration_s", s.duration_s}});
+  Json stages = Json::array();
+  for (const auto& s : r.steps) {
+    if (stages.empty() || stages.back()["name"] != s.stage) stages.push_back({{"name", s.stage}, {"duration_s", 0.0}});
+    stages.back()["duration_s"] = stages.back()["duration_s"].get<double>() + s.duration_s;
+  }
+  return Json{{"success", r.success},
+              {"reached_insertion", r.reached_insertion},
+              {"duration_s", r.duration_s},
+              {"failed_step", r.failed_step},
+              {"message", r.failure_reason},
+              {"stages", stages},
+              {"steps", steps}};
+}
+}  // namespace
+
 void ControlLoop::startJob(std::shared_ptr<Job> job) {
+  if (job->plan()) {
+    try {
+      executor_ = std::make_unique<planning::PlanExecutor>(*job->plan(), backend_.cell());
+    } catch (const std::exception& e) {
+      jobs_.finish(job, JobState::Failed, Json{{"success", false}, {"reason", "invalid_plan"}}, e.what());
+      return;
+    }
+    active_ = std::move(job);
+    executor_step_ = -1;
+    execution_result_ = nullptr;
+    zeroing_cycles_ = 0;
+    job_missed_start_ = missed_;
+    job_cycle_start_ = cycle_;
+    trace_copied_ = 0;
+    return;
+  }
   const InsertSpec& spec = *job->spec();
   const core::ArmDescription& arm = backend_.description().arms.at(static_cast<std::size_t>(spec.arm_index));
   const core::Pose T_tcp_sensor = arm.T_flange_tcp.inverse() * arm.T_flange_sensor;
@@ -161,7 +203,79 @@ void ControlLoop::startJob(std::shared_ptr<Job> job) {
   jobs_.setPhase(active_, compliance::phaseName(last_phase_));
 }
 
+void ControlLoop::startInsertion(const core::ArmState& state) {
+  const InsertSpec& spec = *active_->spec();
+  const core::ArmDescription& arm = backend_.description().arms.at(static_cast<std::size_t>(spec.arm_index));
+  controller_ = std::make_unique<compliance::InsertionController>(
+      arm.kinematics(), arm.T_flange_tcp.inverse() * arm.T_flange_sensor, spec.parameters, spec.goal, period_);
+  const auto& p = spec.parameters;
+  active_->reserveTrace(
+      static_cast<std::size_t>((p.linear_timeout_s + p.spiral_timeout_s + p.impedance_timeout_s + 12.0) / period_) +
+      16);
+  controller_->start(state);
+  last_phase_ = controller_->phase();
+  jobs_.setPhase(active_, std::string("insertion: ") + compliance::phaseName(last_phase_));
+}
+
+void ControlLoop::stepPlan(bool stopping) {
+  core::Cell& cell = backend_.cell();
+  if (stopping || active_->cancel_requested) executor_->requestStop();
+  executor_->step(cell);
+  if (executor_->currentStep() != executor_step_ && !executor_->finished()) {
+    executor_step_ = executor_->currentStep();
+    const auto& st = executor_->plan().steps[static_cast<std::size_t>(executor_step_)];
+    jobs_.setPhase(active_, st.stage + ": " + st.label);
+  }
+  if (!executor_->finished()) return;
+  const planning::ExecutionResult& r = executor_->result();
+  Json exec = executionToJson(r);
+  const bool assemble = active_->record().kind == "assemble";
+  if (r.success && assemble && r.reached_insertion && active_->spec()) {
+    // Zero the wrist sensor with the part held and still, then hand over to the compliant phase.
+    execution_result_ = std::move(exec);
+    executor_.reset();
+    core::ArmCommand zero;
+    zero.zero_wrist_sensor = true;
+    (void)cell.write(active_->spec()->arm_index, zero);
+    zeroing_cycles_ = 2;
+    return;
+  }
+  JobState state = r.success ? JobState::Succeeded : JobState::Failed;
+  std::string message = r.success ? "plan executed" : r.failure_reason;
+  if (r.stopped) {
+    if (stopping) {
+      state = JobState::Interrupted;
+      std::lock_guard lock(stop_mutex_);
+      message = "stopped safely: " + stop_reason_;
+    } else {
+      state = JobState::Cancelled;
+      message = "cancelled by request; arms stopped";
+    }
+  }
+  Json result{{"success", r.success},
+              {"reason", r.success ? "none" : (r.stopped ? "stop_requested" : "execution_failed")},
+              {"execution", std::move(exec)},
+              {"cycles", cycle_ + 1 - job_cycle_start_},
+              {"missed_cycles", missed_ - job_missed_start_}};
+  jobs_.finish(active_, state, std::move(result), message);
+  active_.reset();
+  executor_.reset();
+}
+
 void ControlLoop::stepJob(bool stopping) {
+  if (executor_) return stepPlan(stopping);
+  if (!controller_) {
+    // assemble: waiting for the sensor zeroing to take effect.
+    if (stopping || active_->cancel_requested) {
+      jobs_.finish(active_, stopping ? JobState::Interrupted : JobState::Cancelled,
+                   Json{{"success", false}, {"reason", "stop_requested"}, {"execution", execution_result_}},
+                   "stopped before the insertion");
+      active_.reset();
+      return;
+    }
+    if (--zeroing_cycles_ > 0) return;
+    startInsertion(backend_.cell().read(active_->spec()->arm_index));
+  }
   const int arm = active_->spec()->arm_index;
   core::Cell& cell = backend_.cell();
   if (stopping || active_->cancel_requested) controller_->requestStop();
@@ -180,7 +294,8 @@ void ControlLoop::stepJob(bool stopping) {
   }
   if (controller_->phase() != last_phase_) {
     last_phase_ = controller_->phase();
-    jobs_.setPhase(active_, compliance::phaseName(last_phase_));
+    jobs_.setPhase(active_, (execution_result_.is_null() ? std::string() : std::string("insertion: ")) +
+                                compliance::phaseName(last_phase_));
   }
   if (controller_->finished()) finishJob(stopping);
 }
@@ -200,6 +315,15 @@ void ControlLoop::finishJob(bool stopping) {
               {"spiral_radius_at_find_m", r.spiral_radius_at_find_m},
               {"cycles", cycle_ + 1 - job_cycle_start_},
               {"missed_cycles", missed_ - job_missed_start_}};
+  if (!execution_result_.is_null()) {
+    // assemble: the insertion's result, with the plan's execution beside it.
+    Json insertion = result;
+    insertion.erase("cycles");
+    insertion.erase("missed_cycles");
+    result["insertion"] = std::move(insertion);
+    result["execution"] = std::move(execution_result_);
+    execution_result_ = nullptr;
+  }
   JobState state = JobState::Failed;
   std::string message = r.message;
   if (r.success) {

@@ -174,6 +174,17 @@ void JobStore::journalRecord(const JobRecord& r) {
 }
 
 std::shared_ptr<Job> JobStore::submit(Json request, InsertSpec spec) {
+  return enqueue(std::move(request), "insert", std::move(spec), nullptr);
+}
+
+std::shared_ptr<Job> JobStore::submitPlan(Json request, const std::string& kind,
+                                          std::shared_ptr<const planning::Plan> plan,
+                                          std::optional<InsertSpec> insertion) {
+  return enqueue(std::move(request), kind, std::move(insertion), std::move(plan));
+}
+
+std::shared_ptr<Job> JobStore::enqueue(Json request, const std::string& kind, std::optional<InsertSpec> spec,
+                                       std::shared_ptr<const planning::Plan> plan) {
   std::shared_ptr<Job> job;
   // Held until "queued" is out: the control loop cannot report "running" before it.
   std::lock_guard emit_lock(emit_mutex_);
@@ -186,7 +197,8 @@ std::shared_ptr<Job> JobStore::submit(Json request, InsertSpec spec) {
     r.id = "job-" + std::to_string(next_id_++);
     r.created_at = now();
     r.request = std::move(request);
-    job = std::make_shared<Job>(std::move(r), std::move(spec));
+    r.kind = kind;
+    job = std::make_shared<Job>(std::move(r), std::move(spec), std::move(plan));
     jobs_[job->id()] = job;
     order_.push_back(job);
     queue_.push_back(job);

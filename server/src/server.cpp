@@ -14,6 +14,7 @@
 #include "twinsert/server/control_loop.hpp"
 #include "twinsert/server/insert_request.hpp"
 #include "twinsert/server/jobs.hpp"
+#include "twinsert/server/planning_service.hpp"
 
 #ifndef TWINSERT_ASSETS_DIR
 #define TWINSERT_ASSETS_DIR "assets"
@@ -94,6 +95,7 @@ struct Server::Impl {
   std::vector<core::ArmLimits> limits;  // read once: the loop thread owns the backend afterwards
   std::unique_ptr<JobStore> jobs;
   std::unique_ptr<ControlLoop> loop;
+  std::unique_ptr<PlanningService> planning;
   asio::io_context io;
   std::optional<tcp::acceptor> acceptor;
   std::map<std::string, Method> methods;
@@ -468,6 +470,113 @@ void Server::Impl::registerMethods() {
     return Json{{"id", job->id()}, {"state", jobStateName(job->state())}};
   });
 
+  // ---- Task and motion planning. Planning runs on the planning worker thread; the answer comes
+  // when the plan is done (or found infeasible).
+  auto planJob = [this](const std::shared_ptr<Session>& s, const Request& r, const std::string& method) {
+    const ParamReader p(r.params);
+    if (method == "plan")
+      p.allowOnly({"assembly", "initial", "goal", "options", "include_steps"});
+    else
+      p.allowOnly({"assembly", "initial", "goal", "options", "include_steps", "strategy", "parameters"});
+    planning->requireAssembly(p.string("assembly"));  // unknown assemblies fail first, with NotFound
+    const CellSnapshot snap = loop->snapshot();
+    std::vector<std::pair<std::string, core::Pose>> scene;
+    for (const auto& part : snap.parts) scene.emplace_back(part.name, part.T_world_part);
+    std::vector<core::Joint6> q;
+    for (const auto& a : snap.arms) q.push_back(a.q);
+    auto req = std::make_shared<PlanRequest>(parsePlanRequest(p, cell, scene, q));
+    // assemble: the insertion request is validated now, against the assembly's goal; the arm and
+    // the direction come from the plan.
+    std::optional<InsertSpec> insertion;
+    Json insert_params = Json::object();
+    if (method == "assemble") {
+      insert_params = Json{{"arm", "left"}, {"assembly", req->assembly}};
+      if (p.has("strategy")) insert_params["strategy"] = p.raw("strategy");
+      if (p.has("parameters")) insert_params["parameters"] = p.raw("parameters");
+      insertion = parseInsertRequest(ParamReader(insert_params), cell, options.parts_dir);
+    }
+    Json request = r.params;
+    planning->post(
+        [this, s, r, req, method, insertion, request]() mutable {
+          Json answer;
+          std::optional<ProtocolError> error;
+          try {
+            auto planner = planning->planner(req->assembly);
+            const planning::AssemblyPlanResult result = planner->plan(req->request, req->options);
+            log.info("plan_done", "assembly", req->assembly, "success", result.success ? "true" : "false", "planning_s",
+                     result.stats.total_time_s);
+            if (!result.success) {
+              Json data = planResultToJson(result, false);
+              error = ProtocolError(ErrorCode::Infeasible,
+                                    "no plan for " + req->assembly + ": " + result.failure_reason, data);
+            } else {
+              auto plan = std::make_shared<const planning::Plan>(result.plan);
+              Json summary = planResultToJson(result, false);
+              summary["initial_poses_from"] = req->initial_source;
+              const StoredPlan stored = planning->store(plan, summary);
+              answer = req->include_steps ? planResultToJson(result, true) : summary;
+              answer["plan_id"] = stored.id;
+              answer["initial_poses_from"] = req->initial_source;
+              if (method == "assemble") {
+                InsertSpec spec = *insertion;
+                spec.arm = plan->mating_arm;
+                spec.arm_index = cell.armIndex(plan->mating_arm);
+                spec.goal.insertion_direction_world = plan->insertion_direction_world;
+                spec.goal.approach_distance_m = plan->approach_distance_m;
+                spec.goal.insertion_depth_m = plan->insertion_depth_m;
+                spec.goal.depth_tolerance_m = plan->depth_tolerance_m;
+                request["plan_id"] = stored.id;
+                auto job = jobs->submitPlan(request, "assemble", plan, std::move(spec));
+                answer["id"] = job->id();
+                answer["state"] = jobStateName(job->state());
+              }
+            }
+          } catch (const ProtocolError& e) {
+            error = e;
+          } catch (const std::exception& e) {
+            error = ProtocolError(ErrorCode::InternalError, std::string("planning failed: ") + e.what());
+          }
+          s->post([s, r, answer = std::move(answer), error] {
+            if (r.is_notification) return;
+            if (error) return s->respondError(r.id, *error);
+            s->respond(r.id, answer);
+          });
+        },
+        [s, r] {
+          s->post([s, r] {
+            if (!r.is_notification)
+              s->respondError(r.id, ProtocolError(ErrorCode::BackendFault, "the server is stopping"));
+          });
+        });
+    return std::optional<Json>();
+  };
+  methods["plan"] =
+      Method{false, [planJob](const std::shared_ptr<Session>& s, const Request& r) { return planJob(s, r, "plan"); }};
+  methods["assemble"] = Method{
+      true, [planJob](const std::shared_ptr<Session>& s, const Request& r) { return planJob(s, r, "assemble"); }};
+  methods["plan.get"] = sync(false, [this](Session&, const ParamReader& p) {
+    p.allowOnly({"plan_id", "include_steps"});
+    const std::string id = p.string("plan_id");
+    auto stored = planning->find(id);
+    if (!stored)
+      throw ProtocolError(ErrorCode::NotFound, "no plan '" + id + "' (plans are kept in memory, newest 64)",
+                          Json{{"field", p.fieldPath("plan_id")}});
+    Json out = stored->summary;
+    if (p.optionalBoolean("include_steps").value_or(true)) out["plan"] = planning::toJson(*stored->plan);
+    out["plan_id"] = id;
+    return out;
+  });
+  methods["execute"] = sync(true, [this](Session&, const ParamReader& p) {
+    p.allowOnly({"plan_id"});
+    const std::string id = p.string("plan_id");
+    auto stored = planning->find(id);
+    if (!stored)
+      throw ProtocolError(ErrorCode::NotFound, "no plan '" + id + "' (plans are kept in memory, newest 64)",
+                          Json{{"field", p.fieldPath("plan_id")}});
+    auto job = jobs->submitPlan(p.json(), "execute", stored->plan, std::nullopt);
+    return Json{{"id", job->id()}, {"state", jobStateName(job->state())}, {"plan_id", id}};
+  });
+
   methods["job.status"] = sync(false, [findJob](Session&, const ParamReader& p) {
     p.allowOnly({"id"});
     return findJob(p)->record().toJson();
@@ -632,6 +741,7 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
   for (int i = 0; i < static_cast<int>(s.cell.arms.size()); ++i) s.limits.push_back(s.backend->cell().limits(i));
   s.jobs = std::make_unique<JobStore>(log, o.journal_dir, o.max_queue);
   s.loop = std::make_unique<ControlLoop>(*s.backend, *s.jobs, log, o.realtime);
+  s.planning = std::make_unique<PlanningService>(s.cell, o.parts_dir, log);
   s.registerMethods();
 
   const tcp::endpoint endpoint(asio::ip::make_address(o.listen.host), o.listen.port);
@@ -650,6 +760,7 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
 
 Server::~Server() {
   // run() normally did this; a Server destroyed without running must still stop its threads.
+  impl_->planning.reset();
   impl_->loop->stop("server destroyed");
 }
 
@@ -692,7 +803,9 @@ void Server::run() {
     asio::error_code ec;
     s.acceptor->close(ec);
   });
-  // Motion first: the loop commands a stop to a running job's arm and ends the job interrupted.
+  // Planning first (a plan in progress finishes; queued plan requests are answered with an error),
+  // so no new job arrives; then motion: the loop stops a running job's arms, the job ends interrupted.
+  s.planning.reset();
   s.loop->stop(why);
   s.jobs->interruptQueued("server stopped before the job started (" + why + ")");
   s.jobs->flushJournal();

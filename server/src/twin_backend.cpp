@@ -1,9 +1,12 @@
 #include "twinsert/server/twin_backend.hpp"
 
 #include <filesystem>
+#include <map>
 
 #include "twinsert/core/part_model.hpp"
+#include "twinsert/planning/assembly_planner.hpp"
 #include "twinsert/twin/insertion_scene.hpp"
+#include "twinsert/twin/part_spec.hpp"
 #include "twinsert/twin/test_parts.hpp"
 #include "twinsert/twin/twin_cell.hpp"
 
@@ -50,7 +53,8 @@ class TwinBackend final : public Backend {
       x.base_position_sigma_m = e->optionalNumber("base_position_sigma_m", 0.0, 0.01).value_or(0.0);
       x.base_rotation_sigma_rad = e->optionalNumber("base_rotation_sigma_rad", 0.0, 0.05).value_or(0.0);
     }
-    const std::string scenario = p.optionalChoice("scenario", {"empty", "square_hole", "insertion"}).value_or("empty");
+    const std::string scenario =
+        p.optionalChoice("scenario", {"empty", "square_hole", "insertion", "table"}).value_or("empty");
     const std::string arm = p.optionalChoice("arm", {"left", "right"}).value_or("right");
     // Built completely before it replaces the current twin: a failure leaves the old scene intact.
     auto fresh = std::make_unique<twin::TwinCell>(description_, config);
@@ -68,6 +72,33 @@ class TwinBackend final : public Backend {
       names.push_back("hole_block");
     }
     Json extra = Json::object();
+    if (scenario == "table") {
+      // Both parts of an assembly dropped at seeded random stable poses on the table (the
+      // placement error of `errors` on top), arms at home: the start of the whole assembly job.
+      const std::string name = p.optionalString("assembly").value_or("manifold");
+      const std::string dir = std::string(TWINSERT_ASSETS_DIR) + "/parts/" + name;
+      if (name.find('/') != std::string::npos || !std::filesystem::exists(dir + "/assembly.json")) {
+        throw ProtocolError(ErrorCode::NotFound, "unknown assembly '" + name + "'",
+                            Json{{"field", p.fieldPath("assembly")}});
+      }
+      auto it = planners_.find(name);
+      if (it == planners_.end())
+        it = planners_.emplace(name, std::make_unique<planning::AssemblyPlanner>(description_, core::loadAssembly(dir)))
+                 .first;
+      const planning::AssemblyPlanner& planner = *it->second;
+      planning::TablePoses poses;
+      try {
+        poses = planning::sampleTablePoses(planner, description_, config.seed);
+      } catch (const std::exception& ex) {
+        throw ProtocolError(ErrorCode::Infeasible, std::string("table scene: ") + ex.what());
+      }
+      const core::AssemblyModel& a = planner.assembly();
+      fresh->addPart(twin::partSpecFromModel(a.mating, false), poses.T_world_mating, true);
+      fresh->addPart(twin::partSpecFromModel(a.assembly, false), poses.T_world_assembly, true);
+      for (int i = 0; i < 25; ++i) fresh->waitForNextCycle();  // settle on the table
+      names = {a.mating.name, a.assembly.name};
+      extra = Json{{"assembly", name}};
+    }
     if (scenario == "insertion") {
       // The mating part held by `arm` at its pre-assembly pose over the assembly part, whose true
       // pose carries scene_errors: an `insert` job then starts where the planner would hand over.
@@ -121,7 +152,7 @@ class TwinBackend final : public Backend {
     config_ = config;
     part_names_ = names;
     Json result{{"seed", config.seed}, {"scenario", scenario}, {"parts", names}};
-    if (!extra.empty()) result["insertion"] = extra;
+    if (!extra.empty()) result[scenario == "table" ? "table" : "insertion"] = extra;
     return result;
   }
 
@@ -130,6 +161,8 @@ class TwinBackend final : public Backend {
   twin::TwinConfig config_;
   std::unique_ptr<twin::TwinCell> twin_;
   std::vector<std::string> part_names_;
+  // Analysed assemblies for the table scenario's pose sampling (grasps, placements).
+  std::map<std::string, std::unique_ptr<planning::AssemblyPlanner>> planners_;
 };
 
 }  // namespace

@@ -29,6 +29,19 @@ def _kv_numbers(pairs, what):
     return out
 
 
+def plan_summary(r):
+    """The parts of a plan answer a person reads: ids, times per stage, grasp changes."""
+    plan = r.get("plan", {})
+    out = {k: r[k] for k in ("plan_id", "id", "state", "initial_poses_from") if k in r}
+    out["planning_time_s"] = r.get("planning", {}).get("total_time_s")
+    for k in ("mating_arm", "assembly_arm", "handovers", "placements", "perpendicular_handover",
+              "best_handover_angle_deg", "estimated_duration_s", "warnings"):
+        if k in plan:
+            out[k] = plan[k]
+    out["stages"] = {s["name"]: round(s["estimated_time_s"], 2) for s in plan.get("stages", [])}
+    return out
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="twinsert", description="Client for the twinsert server.")
     p.add_argument("--host", default="127.0.0.1")
@@ -41,8 +54,9 @@ def build_parser():
     sub.add_parser("state", help="current cell state")
     r = sub.add_parser("reset", help="reset the twin scene")
     r.add_argument("--seed", type=int)
-    r.add_argument("--scenario", help="empty, square_hole, or insertion (a part held at pre-assembly)")
-    r.add_argument("--assembly", help="insertion scenario: square_peg or a part-library assembly")
+    r.add_argument("--scenario", help="empty, square_hole, insertion (a part held at pre-assembly) or table "
+                                      "(both parts of an assembly at random stable poses on the table)")
+    r.add_argument("--assembly", help="insertion/table scenario: square_peg (insertion only) or a part-library assembly")
     r.add_argument("--arm", choices=["left", "right"])
     r.add_argument("--hole-offset", type=float, nargs=2, metavar=("X", "Y"),
                    help="insertion scenario: true hole offset from the plan, m, in the plane")
@@ -56,6 +70,22 @@ def build_parser():
     i.add_argument("--direction", type=float, nargs=3, metavar=("X", "Y", "Z"))
     i.add_argument("--param", action="append", metavar="NAME=VALUE", help="insertion parameter override")
     i.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
+    pl = sub.add_parser("plan", help="plan the assembly job from the twin's part poses (prints a summary)")
+    pl.add_argument("assembly")
+    pl.add_argument("--seed", type=int)
+    pl.add_argument("--time-budget", type=float)
+    pl.add_argument("--perpendicular", choices=["required", "preferred", "off"])
+    pl.add_argument("--json", metavar="OUT", help="write the whole plan (with steps) to OUT")
+    ex = sub.add_parser("execute", help="run a stored plan (no insertion)")
+    ex.add_argument("plan_id")
+    ex.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
+    a = sub.add_parser("assemble", help="plan, execute and insert: the whole job")
+    a.add_argument("assembly")
+    a.add_argument("--seed", type=int)
+    a.add_argument("--time-budget", type=float)
+    a.add_argument("--perpendicular", choices=["required", "preferred", "off"])
+    a.add_argument("--param", action="append", metavar="NAME=VALUE", help="insertion parameter override")
+    a.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
     j = sub.add_parser("jobs", help="list jobs")
     j.add_argument("--state")
     s = sub.add_parser("status", help="one job's record")
@@ -115,6 +145,30 @@ def run(args):
                 _print({"id": job})
             else:
                 _print(c.wait(job, args.wait))
+        elif cmd in ("plan", "assemble"):
+            options = {}
+            if args.seed is not None:
+                options["seed"] = args.seed
+            if args.time_budget is not None:
+                options["time_budget_s"] = args.time_budget
+            if args.perpendicular:
+                options["perpendicular_handover"] = args.perpendicular
+            if cmd == "plan":
+                r = c.plan(args.assembly, options=options or None, include_steps=bool(args.json))
+                if args.json:
+                    with open(args.json, "w", encoding="utf-8") as f:
+                        json.dump(r, f, indent=1)
+                _print(plan_summary(r))
+            else:
+                r = c.assemble(args.assembly, options=options or None,
+                               parameters=_kv_numbers(args.param, "--param") or None)
+                if args.wait is None:
+                    _print(plan_summary(r))
+                else:
+                    _print({"plan": plan_summary(r), "job": c.wait(r["id"], args.wait)})
+        elif cmd == "execute":
+            job = c.execute(args.plan_id)
+            _print({"id": job} if args.wait is None else c.wait(job, args.wait))
         elif cmd == "jobs":
             for job in c.jobs(args.state):
                 result = job.get("result") or {}

@@ -144,6 +144,33 @@ class Client:
             params["strategy"] = strategy
         return self.call("insert", **params)["id"]
 
+    def plan(self, assembly, initial=None, goal=None, options=None, include_steps=True, timeout=120.0):
+        """Plans the assembly job (grasp sequence, handovers, motions); returns the plan result with
+        "plan_id". initial: {"mating": pose, "assembly": pose}, default the twin's part poses; a pose
+        is {"position": [x, y, z], "quaternion_xyzw": [x, y, z, w]}."""
+        params = {"assembly": assembly, "include_steps": include_steps}
+        if initial is not None:
+            params["initial"] = initial
+        if goal is not None:
+            params["goal"] = goal
+        if options is not None:
+            params["options"] = options
+        return self.call("plan", timeout=timeout, **params)
+
+    def execute(self, plan_id):
+        """Runs a stored plan on the backend (no insertion); returns the job id."""
+        return self.call("execute", plan_id=plan_id)["id"]
+
+    def assemble(self, assembly, initial=None, goal=None, options=None, parameters=None, strategy=None,
+                 timeout=120.0):
+        """Plans, executes and inserts: the whole job. Returns the answer with the job "id" and "plan_id"."""
+        params = {"assembly": assembly, "include_steps": False}
+        for key, value in (("initial", initial), ("goal", goal), ("options", options),
+                           ("parameters", parameters), ("strategy", strategy)):
+            if value is not None:
+                params[key] = value
+        return self.call("assemble", timeout=timeout, **params)
+
     def status(self, job):
         return self.call("job.status", id=job)
 

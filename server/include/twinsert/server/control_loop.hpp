@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "twinsert/planning/plan_executor.hpp"
 #include "twinsert/server/backend.hpp"
 #include "twinsert/server/jobs.hpp"
 #include "twinsert/server/log.hpp"
@@ -57,6 +58,9 @@ class ControlLoop {
   void startJob(std::shared_ptr<Job> job);
   void stepJob(bool stopping);
   void finishJob(bool stopping);
+  // execute / assemble jobs: the plan's steps, then (assemble) the insertion.
+  void stepPlan(bool stopping);
+  void startInsertion(const core::ArmState& state);
   void publish(double work_s);
 
   Backend& backend_;
@@ -73,6 +77,10 @@ class ControlLoop {
   // Loop-thread state.
   std::shared_ptr<Job> active_;
   std::unique_ptr<compliance::InsertionController> controller_;
+  std::unique_ptr<planning::PlanExecutor> executor_;
+  int executor_step_ = -1;
+  Json execution_result_;   // the plan part of an assemble job's result
+  int zeroing_cycles_ = 0;  // assemble: cycles left before the insertion starts (sensor zeroing)
   std::size_t trace_copied_ = 0;
   compliance::Phase last_phase_ = compliance::Phase::Idle;
   std::uint64_t job_missed_start_ = 0, job_cycle_start_ = 0;

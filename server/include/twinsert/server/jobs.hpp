@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "twinsert/compliance/insertion.hpp"
+#include "twinsert/planning/plan.hpp"
 #include "twinsert/protocol/jsonrpc.hpp"
 #include "twinsert/server/journal.hpp"
 #include "twinsert/server/log.hpp"
@@ -55,7 +56,8 @@ struct JobRecord {
 
 class Job {
  public:
-  Job(JobRecord record, std::optional<InsertSpec> spec) : record_(std::move(record)), spec_(std::move(spec)) {}
+  Job(JobRecord record, std::optional<InsertSpec> spec, std::shared_ptr<const planning::Plan> plan = nullptr)
+      : record_(std::move(record)), spec_(std::move(spec)), plan_(std::move(plan)) {}
 
   const std::string& id() const { return record_.id; }  // immutable after construction
   JobRecord record() const {
@@ -67,6 +69,8 @@ class Job {
     return record_.state;
   }
   const std::optional<InsertSpec>& spec() const { return spec_; }  // immutable; absent for restored jobs
+  // execute / assemble jobs: the plan to run (immutable; absent for insert and restored jobs).
+  const std::shared_ptr<const planning::Plan>& plan() const { return plan_; }
 
   std::atomic<bool> cancel_requested{false};
 
@@ -97,6 +101,7 @@ class Job {
   mutable std::mutex mutex_;
   JobRecord record_;
   std::optional<InsertSpec> spec_;
+  std::shared_ptr<const planning::Plan> plan_;
   std::vector<compliance::TraceSample> trace_;
   bool trace_loaded_ = true;  // false for restored jobs until read from disk
 };
@@ -113,6 +118,9 @@ class JobStore {
 
   // Throws ProtocolError(Busy) when the queue is full.
   std::shared_ptr<Job> submit(Json request, InsertSpec spec);
+  // execute (no insertion) or assemble (insertion after the plan, with `insertion`) jobs.
+  std::shared_ptr<Job> submitPlan(Json request, const std::string& kind, std::shared_ptr<const planning::Plan> plan,
+                                  std::optional<InsertSpec> insertion);
   std::shared_ptr<Job> find(const std::string& id) const;
   std::vector<std::shared_ptr<Job>> all() const;  // creation order
   std::size_t queued() const;
@@ -141,6 +149,8 @@ class JobStore {
   bool journaling() const { return journal_ != nullptr; }
 
  private:
+  std::shared_ptr<Job> enqueue(Json request, const std::string& kind, std::optional<InsertSpec> spec,
+                               std::shared_ptr<const planning::Plan> plan);
   void emit(const Json& event);
   void emitHoldingEmitLock(const Json& event);
   // Serialises event delivery, so a job's events reach listeners in the order they happened even
