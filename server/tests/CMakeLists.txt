@@ -1,4 +1,5 @@
-add_executable(server_tests test_address.cpp test_mock_cell.cpp test_jobs.cpp test_server_socket.cpp)
+add_executable(server_tests test_address.cpp test_mock_cell.cpp test_jobs.cpp test_server_socket.cpp
+                            test_insert_request.cpp)
 target_link_libraries(server_tests PRIVATE twinsert::server twinsert_warnings GTest::gtest_main)
 target_compile_definitions(server_tests PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
@@ -9,4 +10,11 @@ add_test(NAME server_python_integration
   COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python -p "test_*.py" -v
   WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 set_tests_properties(server_python_integration PROPERTIES TIMEOUT 300
+  ENVIRONMENT "TWINSERT_SERVER=$<TARGET_FILE:twinsert-server>;PYTHONPATH=${CMAKE_SOURCE_DIR}/clients/python")
+
+# The whole assembly job on the twin through the server (plan + execute): minutes of wall time.
+add_test(NAME server_python_assembly_job
+  COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/python_assembly -p "test_*.py" -v
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+set_tests_properties(server_python_assembly_job PROPERTIES TIMEOUT 1500
   ENVIRONMENT "TWINSERT_SERVER=$<TARGET_FILE:twinsert-server>;PYTHONPATH=${CMAKE_SOURCE_DIR}/clients/python")
