@@ -22,11 +22,13 @@ using detail::toEigen;
 namespace {
 
 constexpr double kGravity = 9.81;
-// Collision groups: robot links and fixtures only ever touch dynamic parts, which keeps the
-// broadphase from pairing kinematic and static bodies that Bullet would skip anyway.
+// Collision groups: robot links touch dynamic parts; the tool (gripper and fingers) also touches
+// static bodies (table, torso, fixtures, fixed parts), where Bullet gives kinematic-static pairs
+// contact points but no response, and the twin turns their penetration into a wrist load.
 constexpr int kGroupStatic = 1 << 0;
 constexpr int kGroupRobot = 1 << 1;
 constexpr int kGroupPart = 1 << 2;
+constexpr int kGroupTool = 1 << 3;
 // A finger counts as touching a part when the surfaces are this close (within the contact slop).
 constexpr double kTouchDistance = 2e-5;
 
@@ -141,6 +143,27 @@ struct TwinCell::Impl {
   long long cycles = 0;
   std::vector<Eigen::Vector3d> sensor_origin;  // per arm, reused every step
 
+  // A tool link (gripper or finger) against a static body. Both are immovable, so Bullet gives the
+  // pair contact points but the solver skips it; the twin reads the points' penetration as a stiff
+  // contact (see normalImpulse) that loads the wrist sensor without pushing the arm back.
+  bool toolStatic(const btPersistentManifold* pm) const {
+    const Body& a = bodies[static_cast<size_t>(pm->getBody0()->getUserIndex())];
+    const Body& b = bodies[static_cast<size_t>(pm->getBody1()->getUserIndex())];
+    return (a.kind == BodyKind::ArmLink && a.tool && b.kind == BodyKind::Static) ||
+           (b.kind == BodyKind::ArmLink && b.tool && a.kind == BodyKind::Static);
+  }
+
+  // Normal impulse of a contact point over the last step: the solver's, or for a tool-static pair
+  // stiffness × penetration × step shared over the manifold's penetrating points, so that one
+  // finger on the table is one spring of that stiffness whatever number of points Bullet keeps.
+  static double normalImpulse(bool tool_static, const btPersistentManifold* pm, const btManifoldPoint& pt,
+                              double stiffness, double h) {
+    if (!tool_static) return pt.getAppliedImpulse();
+    int n = 0;
+    for (int k = 0; k < pm->getNumContacts(); ++k) n += pm->getContactPoint(k).getDistance() < 0.0 ? 1 : 0;
+    return n > 0 ? stiffness * std::max(0.0, -pt.getDistance()) * h / n : 0.0;
+  }
+
   ~Impl() {
     if (!world) return;
     for (auto& a : arms)
@@ -237,7 +260,8 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
     b.shape = detail::buildCompound({g}, Pose::Identity(), config_.part_margin_m);
     Pose T = cell_.table.T_world_top;
     T.translation() -= T.linear().col(2) * (0.5 * cell_.table.thickness);
-    w.addBody(std::move(b), T, 0.0, Eigen::Vector3d::Zero(), kGroupStatic, kGroupPart, config_.table_friction);
+    w.addBody(std::move(b), T, 0.0, Eigen::Vector3d::Zero(), kGroupStatic, kGroupPart | kGroupTool,
+              config_.table_friction);
   }
   for (const auto& f : cell_.fixtures) {
     Impl::Body b;
@@ -246,7 +270,7 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
     g.type = core::GeometryType::Box;
     g.box_size = f.size;
     b.shape = detail::buildCompound({g}, Pose::Identity(), config_.part_margin_m);
-    w.addBody(std::move(b), f.T_world_box, 0.0, Eigen::Vector3d::Zero(), kGroupStatic, kGroupPart,
+    w.addBody(std::move(b), f.T_world_box, 0.0, Eigen::Vector3d::Zero(), kGroupStatic, kGroupPart | kGroupTool,
               config_.table_friction);
   }
 
@@ -312,8 +336,10 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
       b.tool = tool[l];
       b.link = static_cast<int>(l);
       b.shape = detail::buildCompound(link.collisions, Pose::Identity(), config_.part_margin_m);
+      const bool is_tool = tool[l];
       const int bi = w.addBody(std::move(b), w.worldLink(arm, static_cast<int>(l)), 0.0, Eigen::Vector3d::Zero(),
-                               kGroupRobot, kGroupPart, config_.finger_friction);
+                               is_tool ? (kGroupRobot | kGroupTool) : kGroupRobot,
+                               is_tool ? (kGroupPart | kGroupStatic) : kGroupPart, config_.finger_friction);
       arm.link_body[l] = bi;
       if (static_cast<int>(l) == arm.gripper_link) arm.gripper_body = bi;
     }
@@ -453,7 +479,7 @@ int TwinCell::addPart(const PartSpec& spec, const Pose& T_world_part_nominal, bo
                                   spec.margin_m > 0.0 ? spec.margin_m : config_.part_margin_m);
   const double friction = spec.friction >= 0.0 ? spec.friction : config_.part_friction;
   const int group = part.dynamic ? kGroupPart : kGroupStatic;
-  const int mask = part.dynamic ? (kGroupStatic | kGroupRobot | kGroupPart) : kGroupPart;
+  const int mask = part.dynamic ? (kGroupStatic | kGroupRobot | kGroupPart) : (kGroupPart | kGroupTool);
   part.body = w.addBody(std::move(b), T_world_part * part.T_body_part.inverse(), spec.mass_kg, principal, group, mask,
                         friction);
   w.parts.push_back(part);
@@ -496,11 +522,13 @@ std::vector<ContactInfo> TwinCell::contacts() const {
     const btPersistentManifold* pm = d->getManifoldByIndexInternal(m);
     const auto& a = impl_->bodies[pm->getBody0()->getUserIndex()];
     const auto& b = impl_->bodies[pm->getBody1()->getUserIndex()];
+    const bool tool_static = impl_->toolStatic(pm);
     for (int k = 0; k < pm->getNumContacts(); ++k) {
       const btManifoldPoint& pt = pm->getContactPoint(k);
-      if (pt.getDistance() > kTouchDistance && pt.getAppliedImpulse() == 0.0) continue;
+      const double impulse = Impl::normalImpulse(tool_static, pm, pt, config_.tool_contact_stiffness_n_per_m, h);
+      if (pt.getDistance() > kTouchDistance && impulse == 0.0) continue;
       out.push_back({a.name, b.name, toEigen(pt.getPositionWorldOnB()), toEigen(pt.m_normalWorldOnB), pt.getDistance(),
-                     pt.getAppliedImpulse() / h});
+                     impulse / h});
     }
   }
   return out;
@@ -511,6 +539,7 @@ double TwinCell::currentMaxPenetration() const {
   btDispatcher* d = impl_->dispatcher.get();
   for (int m = 0; m < d->getNumManifolds(); ++m) {
     const btPersistentManifold* pm = d->getManifoldByIndexInternal(m);
+    if (impl_->toolStatic(pm)) continue;  // the arm is position controlled: its overlap is not a physics error
     for (int k = 0; k < pm->getNumContacts(); ++k) worst = std::max(worst, -pm->getContactPoint(k).getDistance());
   }
   return worst;
@@ -621,9 +650,10 @@ void TwinCell::waitForNextCycle() {
       btPersistentManifold* pm = w.dispatcher->getManifoldByIndexInternal(m);
       const Impl::Body& b0 = w.bodies[pm->getBody0()->getUserIndex()];
       const Impl::Body& b1 = w.bodies[pm->getBody1()->getUserIndex()];
+      const bool tool_static = w.toolStatic(pm);
       for (int k = 0; k < pm->getNumContacts(); ++k) {
         const btManifoldPoint& pt = pm->getContactPoint(k);
-        max_penetration_ = std::max(max_penetration_, -pt.getDistance());
+        if (!tool_static) max_penetration_ = std::max(max_penetration_, -pt.getDistance());
         const Impl::Body* sides[2] = {&b0, &b1};
         for (int s = 0; s < 2; ++s) {
           const Impl::Body& tb = *sides[s];
@@ -631,9 +661,12 @@ void TwinCell::waitForNextCycle() {
           if (tb.kind != BodyKind::ArmLink || !tb.tool) continue;
           Impl::Arm& arm = w.arms[tb.arm];
           // Impulse on body 0 is +n λ plus friction along the stored directions; body 1 gets the opposite.
-          const btVector3 imp = pt.m_normalWorldOnB * pt.getAppliedImpulse() +
-                                pt.m_lateralFrictionDir1 * pt.m_appliedImpulseLateral1 +
-                                pt.m_lateralFrictionDir2 * pt.m_appliedImpulseLateral2;
+          // A tool-static pair has no solver impulses: its normal load is the penetration's.
+          const btVector3 imp = pt.m_normalWorldOnB * Impl::normalImpulse(tool_static, pm, pt,
+                                                                          config_.tool_contact_stiffness_n_per_m, h) +
+                                (tool_static ? btVector3(0, 0, 0)
+                                             : pt.m_lateralFrictionDir1 * pt.m_appliedImpulseLateral1 +
+                                                   pt.m_lateralFrictionDir2 * pt.m_appliedImpulseLateral2);
           const Eigen::Vector3d f = toEigen(imp) * ((s == 0 ? 1.0 : -1.0) / h);
           const Eigen::Vector3d p = toEigen(s == 0 ? pt.getPositionWorldOnA() : pt.getPositionWorldOnB());
           arm.wrench_step.head<3>() += f;

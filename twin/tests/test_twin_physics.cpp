@@ -3,6 +3,7 @@
 // report can quote them.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <numbers>
@@ -286,6 +287,108 @@ TEST(TwinPhysics, HardPushTriggersAProtectiveStopOrSlipsTheGrasp) {
       EXPECT_LT((s.tcpToPart().translation() - rel0.translation()).z(), -0.004);
     }
   }
+}
+
+// The fingers are kinematic, the table static: Bullet gives the pair contact points but no response.
+// The twin turns the overlap into a wrist load (TwinConfig::tool_contact_stiffness_n_per_m), so a
+// hand driven down into the table reads the table's push (upwards) and the arm protective-stops.
+TEST(TwinPhysics, FingersDrivenIntoTheTableLoadTheWristAndStopTheArm) {
+  TwinCell cell(loadTestCell());
+  const double z0 = tableTop(cell);
+  const int arm = cell.armIndex("right");
+  const core::ArmDescription& desc = cell.cellDescription().arm("right");
+  const Eigen::Vector3d xy(0.30, -0.30, 0.0);
+  ArmDriver probe(cell, arm, desc);
+  cell.resetArm(arm, probe.solve(downPose(xy + Eigen::Vector3d(0, 0, z0 + 0.06)), desc.home_q));
+  ArmDriver drv(cell, arm, desc);
+  drv.gripper(0.0, 0.1);  // closed on nothing
+  drv.hold(0.2);
+  drv.zeroSensor();
+  drv.hold(0.1);
+  auto worldForce = [&] {
+    const core::ArmState st = cell.read(arm);
+    const Pose T_world_sensor = st.T_world_tcp * desc.T_flange_tcp.inverse() * desc.T_flange_sensor;
+    return Eigen::Vector3d(T_world_sensor.linear() * st.wrench_sensor.head<3>());
+  };
+  EXPECT_LT(worldForce().norm(), 1.0);  // in the air
+  double tcp_z_at_touch = std::nan("");
+  Eigen::Vector3d before_stop = Eigen::Vector3d::Zero();
+  bool refused = false;
+  try {
+    drv.moveTo(downPose(xy + Eigen::Vector3d(0, 0, z0 - 0.005)), 0.01, [&] {
+      bool touching = false;
+      for (const ContactInfo& c : cell.contacts())
+        touching |= (c.body_a == "table" || c.body_b == "table") && c.normal_force_n > 0.0;
+      if (touching && std::isnan(tcp_z_at_touch)) tcp_z_at_touch = cell.trueTcpPose(arm).translation().z() - z0;
+      if (cell.read(arm).safety_mode == core::SafetyMode::Normal) before_stop = worldForce();
+      return false;
+    });
+  } catch (const std::runtime_error&) {
+    refused = true;  // servo targets are refused once the protective stop is on
+  }
+  drv.hold(0.3);
+  const core::ArmState st = cell.read(arm);
+  const Eigen::Vector3d f = worldForce();
+  std::printf(
+      "[figures] closed fingers down into the table at 10 mm/s: first contact at TCP %.3f mm above the top, sensor "
+      "before the stop "
+      "[%.1f %.1f %.1f] N, after [%.1f %.1f %.1f] N, TCP %.3f mm, stop %d\n",
+      tcp_z_at_touch * 1e3, before_stop.x(), before_stop.y(), before_stop.z(), f.x(), f.y(), f.z(),
+      (cell.trueTcpPose(arm).translation().z() - z0) * 1e3, st.safety_mode == core::SafetyMode::ProtectiveStop);
+  EXPECT_FALSE(std::isnan(tcp_z_at_touch));
+  EXPECT_TRUE(refused);
+  EXPECT_EQ(st.safety_mode, core::SafetyMode::ProtectiveStop);
+  EXPECT_GT(before_stop.z(), 100.0);  // the table pushes the hand up
+  EXPECT_LT(before_stop.head<2>().norm(), 0.1 * before_stop.z());
+  EXPECT_GT(f.z(), cell.config().protective_stop_force_n);   // still pressed after braking
+  EXPECT_LT(cell.currentMaxPenetration(), kMaxPenetration);  // the arm's overlap is not a physics error
+}
+
+// A part on the table between open fingers whose tips rest on the table: the table load reaches
+// the wrist, the part is untouched and nothing stops.
+TEST(TwinPhysics, PartBetweenOpenFingersTouchingTheTableIsUnaffected) {
+  TwinCell cell(loadTestCell());
+  const double z0 = tableTop(cell);
+  const Eigen::Vector3d xy(0.30, -0.30, 0.0);
+  const int box = cell.addPart(makeBoxPart("box", {0.02, 0.02, 0.03}, 0.05),
+                               Pose(Eigen::Translation3d(xy.x(), xy.y(), z0 + 0.015)));
+  const int arm = cell.armIndex("right");
+  const core::ArmDescription& desc = cell.cellDescription().arm("right");
+  ArmDriver probe(cell, arm, desc);
+  cell.resetArm(arm, probe.solve(downPose(xy + Eigen::Vector3d(0, 0, z0 + 0.06)), desc.home_q));
+  ArmDriver drv(cell, arm, desc);
+  drv.gripper(0.06, 0.1);
+  drv.hold(0.2);
+  drv.zeroSensor();
+  cell.waitForNextCycle();
+  const Pose box0 = cell.truePartPose(box);
+  // Down until the first table contact, then 0.3 mm further.
+  double z_touch = std::nan("");
+  drv.moveTo(downPose(xy + Eigen::Vector3d(0, 0, z0 - 0.01)), 0.01, [&] {
+    for (const ContactInfo& c : cell.contacts())
+      if ((c.body_a == "table" || c.body_b == "table") && c.body_a != "box" && c.body_b != "box") {
+        z_touch = cell.trueTcpPose(arm).translation().z();
+        return true;
+      }
+    return false;
+  });
+  ASSERT_FALSE(std::isnan(z_touch));
+  drv.moveTo(downPose(Eigen::Vector3d(xy.x(), xy.y(), z_touch - 0.0003)), 0.002);
+  drv.hold(0.5);
+  const core::ArmState st = cell.read(arm);
+  const Pose T_world_sensor = st.T_world_tcp * desc.T_flange_tcp.inverse() * desc.T_flange_sensor;
+  const Eigen::Vector3d f = T_world_sensor.linear() * st.wrench_sensor.head<3>();
+  const auto e = core::poseError(box0, cell.truePartPose(box));
+  std::printf(
+      "[figures] open fingers 0.3 mm into the table around a part (first contact at TCP %.3f mm above the top): "
+      "wrist [%.1f %.1f %.1f] N, part moved %.3g mm\n",
+      (z_touch - z0) * 1e3, f.x(), f.y(), f.z(), e.translation_m * 1e3);
+  EXPECT_EQ(st.safety_mode, core::SafetyMode::Normal);
+  EXPECT_GT(f.z(), 5.0);
+  EXPECT_LT(f.z(), cell.config().protective_stop_force_n);
+  EXPECT_LT(e.translation_m, 1e-6);
+  EXPECT_LT(e.rotation_rad, 1e-5);
+  EXPECT_FALSE(cell.heldPart(arm).has_value());
 }
 
 // Everything a trace records, as raw bytes, for bit-exact comparison.

@@ -64,7 +64,11 @@ struct TwinConfig {
   double part_friction = 0.3;
   double finger_friction = 0.8;
   double protective_stop_force_n = 150.0;  // UR default force limit on the true wrist force
-  bool real_time = false;                  // pace waitForNextCycle() to the wall clock
+  // The gripper and fingers are kinematic and pass into static bodies (table, torso, fixed parts);
+  // the overlap loads the wrist as a contact of this stiffness (pads, fingers and arm in series), so
+  // the sensor reads the push and the protective stop trips, while the arm is not pushed back.
+  double tool_contact_stiffness_n_per_m = 1e5;
+  bool real_time = false;  // pace waitForNextCycle() to the wall clock
   std::uint64_t seed = 1;
   ServoParams servo;
   FtSensorParams ft_sensor;
