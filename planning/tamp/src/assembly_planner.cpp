@@ -66,12 +66,16 @@ struct PartData {
   std::vector<Grasp> grasps;      // the analysed set, best first
   std::vector<int> graph_grasps;  // indices into grasps: a diverse subset
   std::vector<StablePlacement> placements;
-  double radius = 0.0;   // bounding radius about the part origin, m
-  int axial_grasp = -1;  // mating part: the insertion grasp, always in the graph
+  double radius = 0.0;            // bounding radius about the part origin, m
+  std::vector<int> axial_grasps;  // mating part: the insertion grasps, always in the graph
 };
 
-// See its use in AssemblyPlanner::Impl.
-std::optional<Grasp> axialGrasp(const core::PartModel& part, const GripperModel& gripper) {
+// See its use in AssemblyPlanner::Impl. Variants: across either side of the body that the jaw
+// spans, and with the pad tips set back 1, 6, 12 or 18 mm behind the mating face (a plug whose body
+// enters a recess of its socket needs the fingers further back), as long as the pads still hold
+// a good length of the body.
+std::vector<Grasp> axialGrasps(const core::PartModel& part, const GripperModel& gripper) {
+  std::vector<Grasp> out;
   const Pose& T_pm = part.T_part_mating;
   const Eigen::Vector3d ex = T_pm.linear().col(0), ey = T_pm.linear().col(1), ez = T_pm.linear().col(2);
   const double face = ez.dot(T_pm.translation());
@@ -82,24 +86,35 @@ std::optional<Grasp> axialGrasp(const core::PartModel& part, const GripperModel&
     lo = lo.cwiseMin(c);
     hi = hi.cwiseMax(c);
   }
-  if (!(hi.x() >= lo.x())) return std::nullopt;
-  const bool across_x = (hi.x() - lo.x()) < (hi.y() - lo.y());
-  const Eigen::Vector3d closing = across_x ? ex : ey;
-  Grasp g;
-  g.jaw_width = across_x ? hi.x() - lo.x() : hi.y() - lo.y();
-  if (g.jaw_width > gripper.maxJawWidth() - 0.004) return std::nullopt;
-  g.approach_width = std::min(g.jaw_width + 0.02, gripper.maxJawWidth());
-  Pose T = Pose::Identity();
-  T.linear().col(0) = closing.cross(ez);
-  T.linear().col(1) = closing;
-  T.linear().col(2) = ez;
-  const Eigen::Vector2d centre = 0.5 * (lo.head<2>() + hi.head<2>());
-  // Pad tips (TCP z = pad z_max) 1 mm behind the face.
-  T.translation() = ex * centre.x() + ey * centre.y() + ez * (face - 0.001 - gripper.pad().z_max);
-  if (handCollidesWithPart(part.mesh, gripper, T, g.jaw_width + 0.0006)) return std::nullopt;
-  g.T_part_tcp = T;
-  g.score = 1.0;
-  return g;
+  if (!(hi.x() >= lo.x())) return out;
+  const double body = face - lo.z();
+  const double pad_length = gripper.pad().z_max - gripper.pad().z_min;
+  const bool x_narrower = (hi.x() - lo.x()) < (hi.y() - lo.y());
+  for (const bool across_x : {x_narrower, !x_narrower}) {
+    const Eigen::Vector3d closing = across_x ? ex : ey;
+    const double width = across_x ? hi.x() - lo.x() : hi.y() - lo.y();
+    if (width > gripper.maxJawWidth() - 0.004) continue;
+    for (const double setback : {0.001, 0.006, 0.012, 0.018}) {
+      if (setback > 0.002) {
+        const double held = std::min(pad_length, body - setback);
+        if (held < std::min(0.008, 0.5 * body)) break;
+      }
+      Grasp g;
+      g.jaw_width = width;
+      g.approach_width = std::min(g.jaw_width + 0.02, gripper.maxJawWidth());
+      Pose T = Pose::Identity();
+      T.linear().col(0) = closing.cross(ez);
+      T.linear().col(1) = closing;
+      T.linear().col(2) = ez;
+      const Eigen::Vector2d centre = 0.5 * (lo.head<2>() + hi.head<2>());
+      T.translation() = ex * centre.x() + ey * centre.y() + ez * (face - setback - gripper.pad().z_max);
+      if (handCollidesWithPart(part.mesh, gripper, T, g.jaw_width + 0.0006)) continue;
+      g.T_part_tcp = T;
+      g.score = 1.0 - 0.01 * static_cast<double>(out.size());
+      out.push_back(g);
+    }
+  }
+  return out;
 }
 
 // Greedy diverse subset: best-scoring first, skipping grasps that are near-copies of one taken
@@ -148,11 +163,10 @@ std::vector<int> graphGrasps(const std::vector<Grasp>& grasps, const std::vector
   return out;
 }
 
-std::vector<int> withAxial(std::vector<int> grasps, int axial) {
-  if (axial >= 0 && !std::binary_search(grasps.begin(), grasps.end(), axial)) {
-    grasps.push_back(axial);
-    std::sort(grasps.begin(), grasps.end());
-  }
+std::vector<int> withAxial(std::vector<int> grasps, const std::vector<int>& axial) {
+  grasps.insert(grasps.end(), axial.begin(), axial.end());
+  std::sort(grasps.begin(), grasps.end());
+  grasps.erase(std::unique(grasps.begin(), grasps.end()), grasps.end());
   return grasps;
 }
 
@@ -201,6 +215,7 @@ struct PartProblem {
   // Other part resting on the table at this pose (an obstacle to avoid with placements).
   Pose T_world_other_part = Pose::Identity();
   double other_radius = 0.0;
+  std::uint64_t salt = 0;  // varies the sampled poses between the attempts of one job
 };
 
 struct PartPlanOutcome {
@@ -238,6 +253,7 @@ void checkOptions(const AssemblyPlannerOptions& o) {
   if (!(o.gripper_speed_mps >= 0.02 && o.gripper_speed_mps <= 0.15)) fail("gripper_speed_mps must lie in [0.02, 0.15]");
   if (!(o.gripper_force_n >= 20.0 && o.gripper_force_n <= 235.0)) fail("gripper_force_n must lie in [20, 235]");
   if (o.max_rebuilds < 0 || o.max_rebuilds > 100) fail("max_rebuilds must lie in [0, 100]");
+  if (!(o.hand_clearance_m >= 0.0 && o.hand_clearance_m <= 0.01)) fail("hand_clearance_m must lie in [0, 0.01]");
   if (!(o.rrt.time_budget_s > 0.0)) fail("rrt.time_budget_s must be > 0");
   if (!(o.rrt.range_rad > 0.0)) fail("rrt.range_rad must be > 0");
   if (!(o.rrt.check_step_rad > 0.0 && o.rrt.check_step_rad <= 0.1)) fail("rrt.check_step_rad must lie in (0, 0.1]");
@@ -284,9 +300,11 @@ AssemblyPlanner::Impl::Impl(const core::CellDescription& c, const core::Assembly
   // The grasp a person would use for insertion: along the insertion axis, across the body's
   // narrower side, fingertips 1 mm behind the mating face, so the hand stays clear of the
   // counterpart at full depth. Small connectors (USB, RJ45) often have no sampled grasp that does.
-  if (auto g = axialGrasp(assembly.mating, gripper)) {
-    mating.grasps.push_back(*g);
-    mating.axial_grasp = static_cast<int>(mating.grasps.size()) - 1;
+  if (const std::vector<Grasp> axial = axialGrasps(assembly.mating, gripper); !axial.empty()) {
+    for (const Grasp& g : axial) {
+      mating.grasps.push_back(g);
+      mating.axial_grasps.push_back(static_cast<int>(mating.grasps.size()) - 1);
+    }
     PlacementParams pp;
     pp.center_of_mass = assembly.mating.mass.center_of_mass;
     mating.placements = stablePlacements(assembly.mating.mesh, mating.grasps, gripper, pp);
@@ -515,7 +533,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
   const std::string& part = P.part_name;
   const std::string other_part = P.mating ? impl_.assembly.assembly.name : impl_.assembly.mating.name;
   const double table_z = impl_.cell.table.topHeight();
-  std::mt19937_64 rng(mix(opt_.seed ^ (P.mating ? 0x11 : 0x22)));
+  std::mt19937_64 rng(mix(opt_.seed ^ (P.mating ? 0x11 : 0x22) ^ (P.salt << 8)));
   std::string last_failure, motion_failure;
 
   // World for this part: the other part where it is (on the table, or held at staging).
@@ -550,6 +568,8 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
     Graph G;
     // ---- Part poses.
     G.poses.push_back({PoseKind::Initial, P.T_world_initial, "initial", -1});
+    int handover_count = 0;
+    const int directed_handovers = opt_.handover_poses > 0 ? std::max(1, opt_.handover_poses / 2) : 0;
     if (P.handover) {
       std::uniform_real_distribution<double> u(-1.0, 1.0);
       for (int h = 0; h < opt_.handover_poses; ++h) {
@@ -561,7 +581,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         // Part centre in front of the torso, between the hands.
         const Eigen::Vector3d c(0.36 + 0.04 * u(rng), 0.05 * u(rng), 1.30 + 0.05 * u(rng));
         T.translation() = c - T.linear() * D.model->mass.center_of_mass;
-        G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(h + 1), -1});
+        G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(++handover_count), -1});
       }
     }
     {
@@ -594,140 +614,207 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
     // ---- Nodes: IK-feasible, collision-free grasps at each pose.
     setOtherPart();
     restArms();
-    G.nodes_at_pose.assign(G.poses.size(), {});
     std::array<int, 4> initial_counts{0, 0, 0, 0};  // tried, unreachable, in collision, table
     std::array<int, 4> goal_counts{0, 0, 0, 0};
     std::optional<std::string> ghost;
-    for (int pi = 0; pi < static_cast<int>(G.poses.size()) && timeLeft(); ++pi) {
-      const PartPose& pp = G.poses[static_cast<size_t>(pi)];
-      std::vector<int> usable;
-      if (pp.onTable()) {
-        const Pose T_table_part = impl_.cell.table.T_world_top.inverse() * pp.T_world_part;
-        // In the table frame (top at z = 0), the part at its true height.
-        usable = graspsClearOfTable(T_table_part, D.grasps, impl_.gripper, 0.002);
-        std::sort(usable.begin(), usable.end());
-      }
-      if (pp.kind == PoseKind::Goal && P.mating) {
-        // The assembly part at its goal, as a ghost: the mating hand must clear it at full insertion.
-        ghost = impl_.assembly.assembly.name + "@goal";
-        world_.addPart(*ghost, impl_.assembly.assembly.compound,
-                       P.T_world_assembled * impl_.assembly.T_assembly_mating.inverse());
-        world_.allowCollision(*ghost, part);
-      }
-      const std::vector<int>& arms = pp.kind == PoseKind::Goal ? P.goal_arms : P.arms;
-      for (int gi : D.graph_grasps) {
-        const Grasp& g = D.grasps[static_cast<size_t>(gi)];
-        if (pp.onTable() && !std::binary_search(usable.begin(), usable.end(), gi)) {
-          if (pp.kind == PoseKind::Initial) ++initial_counts[3];
-          continue;
+    auto buildNodes = [&](int first_pose) {
+      for (int pi = first_pose; pi < static_cast<int>(G.poses.size()) && timeLeft(); ++pi) {
+        const PartPose& pp = G.poses[static_cast<size_t>(pi)];
+        std::vector<int> usable;
+        if (pp.onTable()) {
+          const Pose T_table_part = impl_.cell.table.T_world_top.inverse() * pp.T_world_part;
+          // In the table frame (top at z = 0), the part at its true height.
+          usable = graspsClearOfTable(T_table_part, D.grasps, impl_.gripper, 0.002);
+          std::sort(usable.begin(), usable.end());
         }
-        for (int arm : arms) {
-          restArms();
-          if (!P.mating) setOtherPart();
-          const Pose T_tcp = pp.T_world_part * g.T_part_tcp;
-          Node n;
-          n.pose = pi;
-          n.grasp = gi;
-          n.arm = arm;
-          auto& counts = pp.kind == PoseKind::Goal ? goal_counts : initial_counts;
-          const bool count = pp.kind == PoseKind::Initial || pp.kind == PoseKind::Goal;
-          if (count) ++counts[0];
-          bool reachable = false;
-          std::optional<Joint6> q;
-          if (pp.onTable()) {
-            // At the grasp with the jaw open for the approach, the part free between the fingers.
-            partFree(pp.T_world_part);
-            setJaw(arm, g.approach_width);
-            allowHand(part, arm, true);
-            q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
-            allowHand(part, arm, false);
-            if (q) {
-              n.q_grasp = *q;
-              auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
-              if (!pre)
-                q.reset();
-              else
-                n.q_pre = *pre;
-            }
-            if (q) {
-              setArm(arm, n.q_grasp);
-              setJaw(arm, g.jaw_width);
-              partHeld(arm, g);
-              auto lift = nearIk(arm, translated(T_tcp, Eigen::Vector3d(0, 0, opt_.lift_distance_m)), n.q_grasp);
-              partFree(pp.T_world_part);
-              if (!lift)
-                q.reset();
-              else
-                n.q_lift = *lift;
-            }
-          } else {
-            // Held in the air: the part in the hand (it follows each IK candidate); the approach
-            // pose clear of the part standing still.
-            setJaw(arm, g.jaw_width);
-            partHeld(arm, g);
-            q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
-            if (q && pp.kind == PoseKind::Handover) {
-              n.q_grasp = *q;
-              setArm(arm, n.q_grasp);
-              partFree(pp.T_world_part);
-              setJaw(arm, g.approach_width);
-              auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
-              if (!pre)
-                q.reset();
-              else
-                n.q_pre = *pre;
-            } else if (q) {
-              n.q_grasp = *q;
-            }
-            if (q && pp.kind == PoseKind::Goal && P.mating) {
-              // Straight descent to pre-assembly and on to full insertion, the hand clear of the ghost.
-              setArm(arm, n.q_grasp);
-              setJaw(arm, g.jaw_width);
-              partHeld(arm, g);
-              std::string why;
-              std::vector<Joint6> descent, insert;
-              if (linear(arm, n.q_grasp, P.T_world_preassembly * g.T_part_tcp, descent, why) &&
-                  linear(arm, descent.back(), P.T_world_assembled * g.T_part_tcp, insert, why)) {
-                n.descent = std::move(descent);
-                n.q_inserted = insert.back();
-              } else {
-                q.reset();
-              }
-            }
-            if (q && pp.kind == PoseKind::Goal && !P.mating) {
-              // The mating arm descends and inserts next to this hand: check its way down.
-              setArm(arm, n.q_grasp);
-              setJaw(arm, g.jaw_width);
-              partHeld(arm, g);
-              world_.allowCollision(part, other_part);
-              std::vector<Joint6> way = P.other_goal->descent;
-              way.push_back(P.other_goal->q_inserted);
-              for (const Joint6& qo : way) {
-                setArm(P.other_arm, qo);
-                if (world_.inCollision()) {
-                  q.reset();
-                  break;
-                }
-              }
-              world_.resetCollisionRule(part, other_part);
-              setOtherPart();
-            }
-          }
-          if (!q) {
-            if (count) ++counts[reachable ? 2 : 1];
+        if (pp.kind == PoseKind::Goal && P.mating) {
+          // The assembly part at its goal, as a ghost: the mating hand must clear it at full insertion.
+          ghost = impl_.assembly.assembly.name + "@goal";
+          world_.addPart(*ghost, impl_.assembly.assembly.compound,
+                         P.T_world_assembled * impl_.assembly.T_assembly_mating.inverse());
+          world_.allowCollision(*ghost, part);
+        }
+        const std::vector<int>& arms = pp.kind == PoseKind::Goal ? P.goal_arms : P.arms;
+        for (int gi : D.graph_grasps) {
+          const Grasp& g = D.grasps[static_cast<size_t>(gi)];
+          if (pp.onTable() && !std::binary_search(usable.begin(), usable.end(), gi)) {
+            if (pp.kind == PoseKind::Initial) ++initial_counts[3];
             continue;
           }
-          n.valid = true;
-          G.nodes.push_back(n);
+          for (int arm : arms) {
+            restArms();
+            if (!P.mating) setOtherPart();
+            const Pose T_tcp = pp.T_world_part * g.T_part_tcp;
+            Node n;
+            n.pose = pi;
+            n.grasp = gi;
+            n.arm = arm;
+            auto& counts = pp.kind == PoseKind::Goal ? goal_counts : initial_counts;
+            const bool count = pp.kind == PoseKind::Initial || pp.kind == PoseKind::Goal;
+            if (count) ++counts[0];
+            bool reachable = false;
+            std::optional<Joint6> q;
+            if (pp.onTable()) {
+              // At the grasp with the jaw open for the approach, the part free between the fingers.
+              partFree(pp.T_world_part);
+              setJaw(arm, g.approach_width);
+              allowHand(part, arm, true);
+              q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
+              allowHand(part, arm, false);
+              if (q) {
+                n.q_grasp = *q;
+                auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
+                if (!pre)
+                  q.reset();
+                else
+                  n.q_pre = *pre;
+              }
+              if (q) {
+                setArm(arm, n.q_grasp);
+                setJaw(arm, g.jaw_width);
+                partHeld(arm, g);
+                auto lift = nearIk(arm, translated(T_tcp, Eigen::Vector3d(0, 0, opt_.lift_distance_m)), n.q_grasp);
+                partFree(pp.T_world_part);
+                if (!lift)
+                  q.reset();
+                else
+                  n.q_lift = *lift;
+              }
+            } else {
+              // Held in the air: the part in the hand (it follows each IK candidate); the approach
+              // pose clear of the part standing still.
+              setJaw(arm, g.jaw_width);
+              partHeld(arm, g);
+              q = freeIk(arm, T_tcp, impl_.home[static_cast<size_t>(arm)], &reachable);
+              if (q && pp.kind == PoseKind::Handover) {
+                n.q_grasp = *q;
+                setArm(arm, n.q_grasp);
+                partFree(pp.T_world_part);
+                setJaw(arm, g.approach_width);
+                auto pre = nearIk(arm, backedOff(T_tcp, opt_.approach_distance_m), n.q_grasp);
+                if (!pre)
+                  q.reset();
+                else
+                  n.q_pre = *pre;
+              } else if (q) {
+                n.q_grasp = *q;
+              }
+              if (q && pp.kind == PoseKind::Goal && P.mating) {
+                // Straight descent to pre-assembly and on to full insertion, the hand clear of the ghost.
+                setArm(arm, n.q_grasp);
+                setJaw(arm, g.jaw_width);
+                partHeld(arm, g);
+                std::string why;
+                std::vector<Joint6> descent, insert;
+                if (linear(arm, n.q_grasp, P.T_world_preassembly * g.T_part_tcp, descent, why) &&
+                    linear(arm, descent.back(), P.T_world_assembled * g.T_part_tcp, insert, why)) {
+                  // Overlap-free is not enough: the hand must clear the counterpart (the ghost; its
+                  // pair with the held part is allowed) by hand_clearance_m at full insertion.
+                  setArm(arm, insert.back());
+                  const DistanceResult d = world_.minimumDistance(std::max(opt_.hand_clearance_m, 1e-6));
+                  if (opt_.hand_clearance_m > 0.0 && d.found && (d.object_a == *ghost || d.object_b == *ghost)) {
+                    q.reset();
+                  } else {
+                    n.descent = std::move(descent);
+                    n.q_inserted = insert.back();
+                  }
+                } else {
+                  q.reset();
+                }
+              }
+              if (q && pp.kind == PoseKind::Goal && !P.mating) {
+                // The mating arm descends and inserts next to this hand: check its way down.
+                setArm(arm, n.q_grasp);
+                setJaw(arm, g.jaw_width);
+                partHeld(arm, g);
+                world_.allowCollision(part, other_part);
+                std::vector<Joint6> way = P.other_goal->descent;
+                way.push_back(P.other_goal->q_inserted);
+                for (const Joint6& qo : way) {
+                  setArm(P.other_arm, qo);
+                  if (world_.inCollision()) {
+                    q.reset();
+                    break;
+                  }
+                }
+                world_.resetCollisionRule(part, other_part);
+                setOtherPart();
+              }
+            }
+            if (!q) {
+              if (count) ++counts[reachable ? 2 : 1];
+              continue;
+            }
+            n.valid = true;
+            G.nodes.push_back(n);
+          }
+        }
+        if (ghost) {
+          world_.removePart(*ghost);
+          ghost.reset();
         }
       }
-      if (ghost) {
-        world_.removePart(*ghost);
-        ghost.reset();
+      partFree(P.T_world_initial);
+      restArms();
+    };
+    buildNodes(0);
+    // Handover poses made for a pair of grasps: one the giving hand can take at the initial pose,
+    // one the goal hand ends with (closing axes perpendicular when that is required), the part
+    // turned so that each hand comes in from its own side (approach axes along the line between
+    // the arms' bases), at a random roll about that line.
+    if (P.handover && directed_handovers > 0) {
+      std::vector<std::pair<int, int>> givers, takers;  // (grasp, arm)
+      for (const Node& n : G.nodes) {
+        if (n.pose == 0) givers.push_back({n.grasp, n.arm});
+        if (n.pose == goal_pose) takers.push_back({n.grasp, n.arm});
       }
+      std::uniform_real_distribution<double> u(-1.0, 1.0);
+      const double sin_tol = std::sin(opt_.perpendicular_tolerance_rad);
+      int made = 0;
+      for (int attempt = 0;
+           attempt < 40 * directed_handovers && made < directed_handovers && !takers.empty() && !givers.empty();
+           ++attempt) {
+        const auto [gj, taker] = takers[rng() % takers.size()];
+        const int giver = 1 - taker;
+        int gi = -1;
+        // A giver grasp from the initial pose when the other arm can take one there, else any.
+        std::vector<int> pool;
+        for (const auto& [g, a] : givers)
+          if (a == giver) pool.push_back(g);
+        if (pool.empty() || (rng() % 3) == 0) pool = D.graph_grasps;
+        gi = pool[rng() % pool.size()];
+        const Pose& Ti = D.grasps[static_cast<size_t>(gi)].T_part_tcp;
+        const Pose& Tj = D.grasps[static_cast<size_t>(gj)].T_part_tcp;
+        if (P.require_perpendicular && std::abs(Ti.linear().col(1).dot(Tj.linear().col(1))) > sin_tol) continue;
+        const Eigen::Vector3d ui = Ti.linear().col(2), uj = Tj.linear().col(2);
+        if (ui.dot(uj) > -0.2) continue;  // the hands would come from one side
+        // Each hand's fingers reach back from its TCP against its approach: the fingertips must not
+        // pass each other, or the fingers collide.
+        const Eigen::Vector3d pij = Tj.translation() - Ti.translation();
+        if (pij.dot(ui) < 0.002 || -pij.dot(uj) < 0.002) continue;
+        const Eigen::Vector3d c(0.36 + 0.04 * u(rng), 0.05 * u(rng), 1.30 + 0.05 * u(rng));
+        Eigen::Vector3d ai = c - impl_.kinematics[static_cast<size_t>(giver)].T_world_base().translation();
+        Eigen::Vector3d aj = c - impl_.kinematics[static_cast<size_t>(taker)].T_world_base().translation();
+        ai.z() = aj.z() = 0.0;
+        const Eigen::Vector3d dw = (ai.normalized() - aj.normalized()).normalized();
+        const Eigen::Vector3d dp = (ui - uj).normalized();
+        Eigen::Vector3d ep = ui + uj - (ui + uj).dot(dp) * dp;
+        if (ep.norm() < 1e-6) ep = dp.unitOrthogonal();
+        ep.normalize();
+        const Eigen::Vector3d ew =
+            Eigen::AngleAxisd(kPi * u(rng), dw).toRotationMatrix() * dw.cross(Eigen::Vector3d::UnitZ()).normalized();
+        Eigen::Matrix3d Mw, Mp;
+        Mw << dw, ew, dw.cross(ew);
+        Mp << dp, ep, dp.cross(ep);
+        Pose T = Pose::Identity();
+        T.linear() = Mw * Mp.transpose();
+        T.translation() = c - T.linear() * (0.5 * (Ti.translation() + Tj.translation()));
+        G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(++handover_count), -1});
+        ++made;
+      }
+      buildNodes(static_cast<int>(G.poses.size()) - made);
     }
-    partFree(P.T_world_initial);
-    restArms();
+    G.nodes_at_pose.assign(G.poses.size(), {});
     for (int i = 0; i < static_cast<int>(G.nodes.size()); ++i) {
       const Node& n = G.nodes[static_cast<size_t>(i)];
       G.nodes_at_pose[static_cast<size_t>(n.pose)].push_back(i);
@@ -770,6 +857,8 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       return std::acos(std::min(1.0, c));
     };
     const double perp_min = kPi / 2 - opt_.perpendicular_tolerance_rad;
+    const bool debug = std::getenv("TWINSERT_PLAN_DEBUG") != nullptr;
+    std::map<std::string, int> handover_fail_pairs;
     auto handoverValid = [&](int a, int b) {
       const auto key = pairKey(std::min(a, b), std::max(a, b));
       auto it = G.handover_ok.find(key);
@@ -800,6 +889,10 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         setArm(na.arm, na.q_pre);
         setJaw(na.arm, ga.approach_width);
         ok = !world_.inCollision();
+      }
+      if (!ok && debug) {
+        const auto pairs = world_.collidingPairs();
+        if (!pairs.empty()) ++handover_fail_pairs[pairs[0].object_a + "|" + pairs[0].object_b];
       }
       partFree(P.T_world_initial);
       restArms();
@@ -1024,6 +1117,12 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
     while (timeLeft()) {
       SearchPath sp = search();
       if (!sp.found) {
+        if (debug) {
+          std::fprintf(stderr, "[plan] %s build %d: no path; %zu handover pairs checked; failing pairs:", part.c_str(),
+                       build, G.handover_ok.size());
+          for (const auto& [k, v] : handover_fail_pairs) std::fprintf(stderr, " %s:%d", k.c_str(), v);
+          std::fprintf(stderr, "\n");
+        }
         last_failure = "no grasp sequence for " + part + (need_perp ? " with a perpendicular handover" : "") +
                        (motion_failure.empty() ? "" : " (last motion failure: " + motion_failure + ")");
         break;
@@ -1161,7 +1260,9 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
   }
   std::string failures;
   PlanningStats stats;
+  std::uint64_t attempt_index = 0;
   for (const auto& [mating_arm, turn, perpendicular] : attempts) {
+    const std::uint64_t salt = attempt_index++;
     const Pose T_goal = request.T_world_assembly_goal.value_or(defaultAssemblyGoal(kArmNames[mating_arm], turn));
     const Pose T_pre = T_goal * I.assembly.preAssemblyPose();
     const Pose T_staging =
@@ -1182,12 +1283,13 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
                     graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_mating_initial,
                                        mating.grasps, I.gripper, 0.002),
                     jp.reachingGrasps(mating, T_staging, mating_arm), options.graph_grasps, options.max_placements);
-    mating.graph_grasps = withAxial(std::move(mating.graph_grasps), mating.axial_grasp);
+    mating.graph_grasps = withAxial(std::move(mating.graph_grasps), mating.axial_grasps);
     M.data = &mating;
     M.arms = {0, 1};
     M.goal_arms = {mating_arm};
     M.handover = true;
     M.require_perpendicular = perpendicular;
+    M.salt = salt;
     M.rest = start;
     M.T_world_initial = request.T_world_mating_initial;
     M.T_world_goal = T_staging;
@@ -1217,6 +1319,7 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
     A.goal_arms = {assembly_arm};
     A.handover = options.assembly_part_handover;
     A.require_perpendicular = false;
+    A.salt = salt;
     A.rest = start;
     A.T_world_initial = request.T_world_assembly_initial;
     A.T_world_goal = T_goal;
@@ -1314,10 +1417,12 @@ TablePoses sampleTablePoses(const AssemblyPlanner& planner, const core::CellDesc
     const auto& places = planner.placements(mating);
     if (places.empty()) throw std::invalid_argument("sampleTablePoses: a part has no stable placement");
     for (int attempt = 0;; ++attempt) {
-      if (attempt > 200)
+      if (attempt > 1000)
         throw std::runtime_error("sampleTablePoses: no reachable table pose found for " +
                                  (mating ? A.mating.name : A.assembly.name));
-      const int pl = static_cast<int>(rng() % std::min<size_t>(places.size(), 4));
+      // The four most stable placements first; later ones (e.g. a tall part standing) when those
+      // leave no reachable grasp.
+      const int pl = static_cast<int>(rng() % std::min<size_t>(places.size(), attempt < 200 ? 4 : 32));
       Pose T_table = Pose::Identity();
       T_table.translation() = Eigen::Vector3d(ux(rng), (mating ? side : -side) * uy(rng), cell.table.topHeight());
       T_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();

@@ -119,7 +119,9 @@ void PlanExecutor::step(core::Cell& cell) {
     }
     if (t + period >= duration) {
       const double err = (st.q - s.endQ()).cwiseAbs().maxCoeff();
-      if (err <= options_.settle_tolerance_rad) {
+      // At the last state and at rest: a servo still lagging behind would carry the arm on into
+      // the next step (and a sensor zeroed then reads the motion).
+      if (err <= options_.settle_tolerance_rad && st.qd.cwiseAbs().maxCoeff() <= options_.settle_speed_rad_s) {
         nextStep(now);
       } else if (t > duration + options_.settle_timeout_s) {
         std::ostringstream o;

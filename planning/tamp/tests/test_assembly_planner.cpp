@@ -1,10 +1,472 @@
+// Assembly planner (regrasp graph + motions) on the real cell and the manifold connector.
+//
+// The plans are checked independently of the planner: each plan is replayed step by step in a
+// fresh CollisionWorld holding both parts at their initial poses (a part is attached to a hand when
+// a GripperClose step of that hand concerns it, with the TCP-relative pose at that moment, and
+// detached on a GripperOpen of the hand holding it), and every motion is sampled finely: each
+// JointMotion segment with CollisionWorld::checkArmSegment at 0.01 rad (half the planner's step)
+// plus every 0.01 s of the trajectory, each LinearMove at every state and every 0.01 s between.
+//
+// Allowed contacts in the replay (everything else must be free):
+//  - an attached part with the gripper links of the hand holding it (CollisionWorld's default on
+//    attach): the fingers touch the part by design;
+//  - the held part with the table, during LinearMove steps only (lifting a part off the table and
+//    setting it down start and end with it resting on the top). JointMotion steps get no allowance.
+// A part resting on the table is a still object and is never checked against it (by design of the
+// collision world).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <map>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
 #include "twinsert/core/cell.hpp"
+#include "twinsert/core/part_model.hpp"
 #include "twinsert/planning/assembly_planner.hpp"
+#include "twinsert/planning/collision_world.hpp"
+#include "twinsert/planning/gripper_model.hpp"
+#include "twinsert/planning/motion.hpp"
+#include "twinsert/planning/plan.hpp"
 
 namespace twinsert::planning {
 namespace {
-TEST(AssemblyPlanner, Placeholder) { SUCCEED(); }
+
+using core::Joint6;
+using core::Pose;
+constexpr double kPi = std::numbers::pi;
+
+const core::CellDescription& cell() {
+  static const core::CellDescription c = core::loadCell(TWINSERT_ASSETS_DIR "/cells/dual_ur3.json");
+  return c;
+}
+const core::AssemblyModel& manifold() {
+  static const core::AssemblyModel a = core::loadAssembly(TWINSERT_ASSETS_DIR "/parts/manifold");
+  return a;
+}
+// Shared by every test (grasps come from the default on-disk cache).
+const AssemblyPlanner& planner() {
+  static const AssemblyPlanner p(cell(), manifold());
+  return p;
+}
+
+AssemblyPlanRequest requestFor(std::uint64_t seed) {
+  const TablePoses poses = sampleTablePoses(planner(), cell(), seed);
+  AssemblyPlanRequest req;
+  req.T_world_mating_initial = poses.T_world_mating;
+  req.T_world_assembly_initial = poses.T_world_assembly;
+  return req;
+}
+
+double poseError(const Pose& a, const Pose& b) {
+  const double dp = (a.translation() - b.translation()).norm();
+  const double dr = (a.linear() - b.linear()).cwiseAbs().maxCoeff();
+  return std::max(dp, dr);
+}
+
+// Replays a plan in a fresh world and returns every problem found (empty = valid).
+struct ReplayReport {
+  std::vector<std::string> problems;
+  std::vector<double> mating_handover_angles;  // closing-axis angles of the mating part's handovers
+  bool assembly_part_changed_hands = false;
+  Pose final_mating_tcp = Pose::Identity();
+  Pose final_mating_part = Pose::Identity();
+  int motions_checked = 0;
+};
+
+ReplayReport replay(const Plan& plan, const AssemblyPlanRequest& req) {
+  ReplayReport rep;
+  const core::CellDescription& c = cell();
+  const core::AssemblyModel& A = manifold();
+  const GripperModel gripper = GripperModel::fromRobotModel(*c.arm("left").model);
+  CollisionWorld world(c);
+  world.addPart(A.mating.name, A.mating.compound, req.T_world_mating_initial);
+  world.addPart(A.assembly.name, A.assembly.compound, req.T_world_assembly_initial);
+  const std::vector<std::string> arms{"left", "right"};
+  std::map<std::string, Joint6> q;
+  std::map<std::string, ArmJointLimits> limits;
+  std::map<std::string, core::ArmKinematics> kin;
+  for (const std::string& arm : arms) {
+    q[arm] = c.arm(arm).home_q;
+    world.setArmJoints(arm, q[arm]);
+    world.setJawWidth(arm, c.arm(arm).jaw_max_width);
+    limits.emplace(arm, armJointLimits(c.arm(arm)));
+    kin.emplace(arm, c.arm(arm).kinematics());
+  }
+  // Held part per arm, and the closing axis (TCP y) of its grasp in the part frame.
+  std::map<std::string, std::string> held;
+  std::map<std::string, Eigen::Vector3d> closing_in_part;
+  auto jaw = [&](const std::string& arm, double pad_width) {
+    return std::clamp(2.0 * gripper.fingerOpeningForJaw(pad_width), 0.0, c.arm(arm).jaw_max_width);
+  };
+  auto problem = [&](size_t i, const PlanStep& s, const std::string& what) {
+    std::ostringstream o;
+    o << "step " << i << " (" << stepKindName(s.kind) << " " << s.arm << ", " << s.stage << ": " << s.label
+      << "): " << what;
+    rep.problems.push_back(o.str());
+  };
+  auto withinLimits = [&](const std::string& arm, const Joint6& qq) {
+    const ArmJointLimits& l = limits.at(arm);
+    for (int j = 0; j < 6; ++j)
+      if (qq[j] < l.lower[j] - 1e-9 || qq[j] > l.upper[j] + 1e-9) return false;
+    return true;
+  };
+  auto checkState = [&](size_t i, const PlanStep& s, const Joint6& qq, double t) -> bool {
+    if (!withinLimits(s.arm, qq)) {
+      problem(i, s, "out of joint limits at t = " + std::to_string(t));
+      return false;
+    }
+    world.setArmJoints(s.arm, qq);
+    if (world.inCollision()) {
+      const auto pairs = world.collidingPairs();
+      problem(i, s,
+              "collision at t = " + std::to_string(t) + ": " +
+                  (pairs.empty() ? std::string("?") : pairs[0].object_a + " with " + pairs[0].object_b));
+      return false;
+    }
+    return true;
+  };
+
+  for (size_t i = 0; i < plan.steps.size(); ++i) {
+    const PlanStep& s = plan.steps[i];
+    if (s.arm != "left" && s.arm != "right") {
+      problem(i, s, "unknown arm");
+      continue;
+    }
+    if (!s.part.empty() && s.part == A.assembly.name && s.arm != plan.assembly_arm)
+      rep.assembly_part_changed_hands = true;
+    switch (s.kind) {
+      case StepKind::GripperClose: {
+        if (s.part != A.mating.name && s.part != A.assembly.name) {
+          problem(i, s, "closes on no known part");
+          break;
+        }
+        if (!held[s.arm].empty()) problem(i, s, "closes while holding " + held[s.arm]);
+        const Pose T_tcp_part = world.tcpPose(s.arm).inverse() * world.partPose(s.part);
+        const Eigen::Vector3d closing = T_tcp_part.inverse().linear() * Eigen::Vector3d::UnitY();
+        // Another hand holds it: a handover.
+        for (const std::string& other : arms) {
+          if (other != s.arm && held[other] == s.part && s.part == A.mating.name) {
+            const double cang = std::min(1.0, std::abs(closing.dot(closing_in_part[other])));
+            rep.mating_handover_angles.push_back(std::acos(cang));
+          }
+        }
+        world.setJawWidth(s.arm, jaw(s.arm, s.gripper_width_m));
+        world.attachPart(s.part, s.arm, T_tcp_part);
+        held[s.arm] = s.part;
+        closing_in_part[s.arm] = closing;
+        for (const std::string& other : arms)
+          if (other != s.arm && held[other] == s.part) held[other].clear();
+        break;
+      }
+      case StepKind::GripperOpen: {
+        if (!held[s.arm].empty()) {
+          const std::string part = held[s.arm];
+          if (world.attachedArm(part) == s.arm) world.detachPart(part);
+          held[s.arm].clear();
+        } else {
+          // A part that another hand took over stays with that hand.
+          for (const std::string& p : {A.mating.name, A.assembly.name})
+            if (world.attachedArm(p) == s.arm) world.detachPart(p);
+        }
+        world.setJawWidth(s.arm, jaw(s.arm, s.gripper_width_m));
+        break;
+      }
+      case StepKind::JointMotion:
+      case StepKind::LinearMove: {
+        ++rep.motions_checked;
+        const Joint6 q0 = s.startQ();
+        if ((q0 - q[s.arm]).cwiseAbs().maxCoeff() > 1e-6) {
+          problem(i, s, "does not start where the arm is");
+          break;
+        }
+        world.setArmJoints(s.arm, q[s.arm]);
+        const std::string& part = held[s.arm];
+        const bool allow_table = s.kind == StepKind::LinearMove && !part.empty();
+        if (allow_table) world.allowCollision(part, "table");
+        const ArmJointLimits& l = limits.at(s.arm);
+        bool ok = true;
+        if (s.kind == StepKind::JointMotion) {
+          for (const TrajectorySegment& seg : s.trajectory.segments()) {
+            if (!ok) break;
+            ok = checkState(i, s, seg.q_from, seg.t_start) && checkState(i, s, seg.q_to, seg.t_start + seg.duration);
+            if (ok) {
+              const SegmentCheckResult r = world.checkArmSegment(s.arm, seg.q_from, seg.q_to, 0.01);
+              if (!r.collision_free) {
+                problem(i, s, "segment in collision: " + r.pair.object_a + " with " + r.pair.object_b);
+                ok = false;
+              }
+            }
+          }
+          const double T = s.trajectory.duration();
+          for (double t = 0.0; ok && t <= T + 1e-12; t += 0.01) {
+            ok = checkState(i, s, s.trajectory.position(t), t);
+            const Joint6 v = s.trajectory.velocity(t);
+            for (int j = 0; ok && j < 6; ++j) {
+              if (std::abs(v[j]) > l.max_velocity[j] * (1.0 + 1e-6)) {
+                problem(i, s, "joint " + std::to_string(j + 1) + " too fast at t = " + std::to_string(t));
+                ok = false;
+              }
+            }
+          }
+        } else {
+          const TimedPath& p = s.linear;
+          for (size_t k = 0; ok && k < p.q.size(); ++k) {
+            ok = checkState(i, s, p.q[k], p.t[k]);
+            if (ok && k + 1 < p.q.size()) {
+              const double dt = p.t[k + 1] - p.t[k];
+              if (!(dt > 0.0)) {
+                problem(i, s, "times not increasing");
+                ok = false;
+              }
+              for (int j = 0; ok && j < 6; ++j) {
+                if (std::abs(p.q[k + 1][j] - p.q[k][j]) / dt > l.max_velocity[j] * (1.0 + 1e-6)) {
+                  problem(i, s, "joint " + std::to_string(j + 1) + " too fast at state " + std::to_string(k));
+                  ok = false;
+                }
+              }
+            }
+          }
+          for (double t = 0.0; ok && t <= p.duration(); t += 0.01) ok = checkState(i, s, p.position(t), t);
+        }
+        if (allow_table) world.resetCollisionRule(part, "table");
+        q[s.arm] = s.endQ();
+        world.setArmJoints(s.arm, q[s.arm]);
+        break;
+      }
+      case StepKind::Insertion:
+        if (i + 1 != plan.steps.size()) problem(i, s, "insertion is not the last step");
+        break;
+    }
+  }
+  rep.final_mating_tcp = kin.at(plan.mating_arm).tcpInWorld(q[plan.mating_arm]);
+  rep.final_mating_part = world.partPose(A.mating.name);
+  if (world.attachedArm(A.mating.name) != plan.mating_arm)
+    rep.problems.push_back("mating arm does not hold the mating part at the end");
+  if (world.attachedArm(A.assembly.name) != plan.assembly_arm)
+    rep.problems.push_back("assembly arm does not hold the assembly part at the end");
+  return rep;
+}
+
+std::string joined(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& x : v) s += x + "\n";
+  return s;
+}
+
+// The paper's scenario on seeded random stable poses, each plan replayed and checked.
+TEST(AssemblyPlanner, ManifoldFromRandomTablePosesPlansValidPerpendicularHandover) {
+  for (std::uint64_t seed : {1u, 2u, 3u}) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    const AssemblyPlanRequest req = requestFor(seed);
+    AssemblyPlannerOptions opt;
+    opt.seed = seed;
+    const AssemblyPlanResult r = planner().plan(req, opt);
+    ASSERT_TRUE(r.success) << r.failure_reason;
+    const Plan& plan = r.plan;
+    EXPECT_EQ(plan.mating_part, manifold().mating.name);
+    EXPECT_EQ(plan.assembly_part, manifold().assembly.name);
+    EXPECT_NE(plan.mating_arm, plan.assembly_arm);
+    ASSERT_FALSE(plan.steps.empty());
+    EXPECT_EQ(plan.steps.back().kind, StepKind::Insertion);
+
+    const ReplayReport rep = replay(plan, req);
+    EXPECT_TRUE(rep.problems.empty()) << joined(rep.problems);
+    EXPECT_GT(rep.motions_checked, 5);
+
+    // Perpendicular handover of the mating part, as reported and as replayed.
+    EXPECT_TRUE(plan.perpendicular_handover);
+    EXPECT_GE(plan.best_handover_angle_rad, 75.0 * kPi / 180.0);
+    EXPECT_GE(plan.handovers, 1);
+    ASSERT_FALSE(rep.mating_handover_angles.empty());
+    EXPECT_GE(*std::max_element(rep.mating_handover_angles.begin(), rep.mating_handover_angles.end()),
+              75.0 * kPi / 180.0);
+    // The assembly part: only its arm moves it (pick-and-place regrasp only, no handover).
+    EXPECT_FALSE(rep.assembly_part_changed_hands);
+    for (const PlanStep& s : plan.steps) {
+      if (s.part == plan.assembly_part) {
+        EXPECT_EQ(s.arm, plan.assembly_arm) << s.label;
+      }
+    }
+    for (const GraspUse& g : plan.grasps) {
+      if (g.part == plan.assembly_part) {
+        EXPECT_EQ(g.arm, plan.assembly_arm);
+        EXPECT_EQ(g.at.rfind("handover", 0), std::string::npos) << g.at;
+      }
+    }
+    // The mating hand ends at the planned pre-assembly pose with its last grasp.
+    const GraspUse* last = nullptr;
+    for (const GraspUse& g : plan.grasps)
+      if (g.part == plan.mating_part) last = &g;
+    ASSERT_NE(last, nullptr);
+    EXPECT_EQ(last->arm, plan.mating_arm);
+    EXPECT_LT(poseError(rep.final_mating_tcp, plan.T_world_mating_preassembly * last->T_part_tcp), 1e-6);
+    EXPECT_LT(poseError(rep.final_mating_part, plan.T_world_mating_preassembly), 1e-6);
+    // The pre-assembly pose is the assembled pose backed off along the insertion direction.
+    const Pose T_assembled = plan.T_world_assembly_goal * manifold().T_assembly_mating;
+    const Eigen::Vector3d back = T_assembled.translation() - plan.T_world_mating_preassembly.translation();
+    EXPECT_GT(back.dot(plan.insertion_direction_world), 0.0);
+    EXPECT_LT((back - back.dot(plan.insertion_direction_world) * plan.insertion_direction_world).norm(), 1e-6);
+    EXPECT_GT(plan.estimatedDuration(), 0.0);
+  }
+}
+
+// The replay check itself finds broken plans (so that its silence above means something).
+TEST(AssemblyPlanner, ReplayCatchesBrokenPlans) {
+  const AssemblyPlanRequest req = requestFor(1);
+  AssemblyPlannerOptions opt;
+  opt.seed = 1;
+  const AssemblyPlanResult r = planner().plan(req, opt);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+  ASSERT_TRUE(replay(r.plan, req).problems.empty());
+  size_t first_motion = 0;
+  while (first_motion < r.plan.steps.size() && r.plan.steps[first_motion].kind != StepKind::JointMotion) ++first_motion;
+  ASSERT_LT(first_motion, r.plan.steps.size());
+  {  // A motion dropped: the next one does not start where the arm is.
+    Plan p = r.plan;
+    p.steps.erase(p.steps.begin() + static_cast<long>(first_motion));
+    const auto rep = replay(p, req);
+    ASSERT_FALSE(rep.problems.empty());
+    EXPECT_NE(joined(rep.problems).find("does not start where the arm is"), std::string::npos) << joined(rep.problems);
+  }
+  {  // A straight move timed 100 times too fast.
+    Plan p = r.plan;
+    for (PlanStep& s : p.steps)
+      if (s.kind == StepKind::LinearMove)
+        for (double& t : s.linear.t) t *= 0.01;
+    EXPECT_NE(joined(replay(p, req).problems).find("too fast"), std::string::npos);
+  }
+  {  // A motion through a configuration in collision (found by seeded random search).
+    Plan p = r.plan;
+    PlanStep& s = p.steps[first_motion];
+    CollisionWorld w(cell());
+    const ArmJointLimits l = armJointLimits(cell().arm(s.arm));
+    std::mt19937_64 rng(5);
+    Joint6 bad = s.startQ();
+    for (int k = 0; k < 10000; ++k) {
+      for (int j = 0; j < 6; ++j)
+        bad[j] = std::uniform_real_distribution<double>(std::max(l.lower[j], -kPi), std::min(l.upper[j], kPi))(rng);
+      w.setArmJoints(s.arm, bad);
+      if (w.inCollision()) break;
+    }
+    ASSERT_TRUE(w.inCollision());
+    s.trajectory = timeParameterize({s.startQ(), bad, s.endQ()}, l);
+    EXPECT_NE(joined(replay(p, req).problems).find("collision"), std::string::npos);
+  }
+}
+
+TEST(AssemblyPlanner, SameSeedGivesIdenticalPlan) {
+  const AssemblyPlanRequest req = requestFor(4);
+  AssemblyPlannerOptions opt;
+  opt.seed = 4;
+  const AssemblyPlanResult a = planner().plan(req, opt);
+  const AssemblyPlanResult b = planner().plan(req, opt);
+  ASSERT_TRUE(a.success) << a.failure_reason;
+  ASSERT_TRUE(b.success) << b.failure_reason;
+  EXPECT_EQ(toJson(a.plan).dump(), toJson(b.plan).dump());
+  // And the table poses themselves are seeded.
+  const TablePoses p = sampleTablePoses(planner(), cell(), 4), q = sampleTablePoses(planner(), cell(), 4);
+  EXPECT_LT(poseError(p.T_world_mating, q.T_world_mating), 1e-15);
+  EXPECT_LT(poseError(p.T_world_assembly, q.T_world_assembly), 1e-15);
+}
+
+// Infeasible jobs end with success = false, a reason naming the problem, within the budget.
+void expectInfeasible(const AssemblyPlanRequest& req, const std::string& reason_part, double budget_s = 4.0) {
+  AssemblyPlannerOptions opt;
+  opt.time_budget_s = budget_s;
+  const auto t0 = std::chrono::steady_clock::now();
+  const AssemblyPlanResult r = planner().plan(req, opt);
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_FALSE(r.success);
+  EXPECT_FALSE(r.failure_reason.empty());
+  EXPECT_NE(r.failure_reason.find(reason_part), std::string::npos) << r.failure_reason;
+  EXPECT_LE(elapsed, budget_s + opt.rrt.time_budget_s + opt.rrt.simplify_budget_s + 0.5);
+  EXPECT_LE(r.stats.total_time_s, elapsed + 1e-6);
+}
+
+TEST(AssemblyPlanner, UnreachableGoalFails) {
+  AssemblyPlanRequest req = requestFor(1);
+  Pose goal = planner().defaultAssemblyGoal("right");
+  goal.translation() = Eigen::Vector3d(2.0, 0.0, 1.2);
+  req.T_world_assembly_goal = goal;
+  expectInfeasible(req, "goal");
+}
+
+TEST(AssemblyPlanner, GoalInsideTorsoOrTableFails) {
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(-0.1, 0.0, 1.3), Eigen::Vector3d(0.35, 0.0, 0.98)}) {
+    SCOPED_TRACE(p.transpose());
+    AssemblyPlanRequest req = requestFor(1);
+    Pose goal = planner().defaultAssemblyGoal("right");
+    goal.translation() = p;
+    req.T_world_assembly_goal = goal;
+    expectInfeasible(req, "goal");
+  }
+}
+
+TEST(AssemblyPlanner, PartOutOfReachAtItsInitialPoseFails) {
+  {
+    AssemblyPlanRequest req = requestFor(1);
+    req.T_world_mating_initial.translation() += Eigen::Vector3d(1.5, 0.0, 0.0);  // far beyond the table
+    expectInfeasible(req, "initial");
+    AssemblyPlannerOptions opt;
+    const AssemblyPlanResult r = planner().plan(req, opt);
+    EXPECT_NE(r.failure_reason.find(manifold().mating.name), std::string::npos) << r.failure_reason;
+  }
+  {
+    AssemblyPlanRequest req = requestFor(1);
+    req.T_world_assembly_initial.translation() += Eigen::Vector3d(0.0, 0.0, -0.6);  // under the table
+    expectInfeasible(req, "initial");
+  }
+}
+
+TEST(AssemblyPlanner, BadOptionsThrowNamingTheOption) {
+  struct Case {
+    std::string name;
+    std::function<void(AssemblyPlannerOptions&)> set;
+  };
+  const std::vector<Case> cases{
+      {"time_budget_s", [](AssemblyPlannerOptions& o) { o.time_budget_s = 0.0; }},
+      {"time_budget_s", [](AssemblyPlannerOptions& o) { o.time_budget_s = std::nan(""); }},
+      {"perpendicular_tolerance_rad", [](AssemblyPlannerOptions& o) { o.perpendicular_tolerance_rad = 1.0; }},
+      {"mating_arm", [](AssemblyPlannerOptions& o) { o.mating_arm = "middle"; }},
+      {"graph_grasps", [](AssemblyPlannerOptions& o) { o.graph_grasps = 0; }},
+      {"handover_poses", [](AssemblyPlannerOptions& o) { o.handover_poses = -1; }},
+      {"placement_positions", [](AssemblyPlannerOptions& o) { o.placement_positions = 100; }},
+      {"max_placements", [](AssemblyPlannerOptions& o) { o.max_placements = -2; }},
+      {"approach_distance_m", [](AssemblyPlannerOptions& o) { o.approach_distance_m = 0.0; }},
+      {"lift_distance_m", [](AssemblyPlannerOptions& o) { o.lift_distance_m = 1.0; }},
+      {"staging_offset_m", [](AssemblyPlannerOptions& o) { o.staging_offset_m = -0.1; }},
+      {"linear_speed_mps", [](AssemblyPlannerOptions& o) { o.linear_speed_mps = 0.0; }},
+      {"velocity_scale", [](AssemblyPlannerOptions& o) { o.velocity_scale = 1.5; }},
+      {"acceleration_scale", [](AssemblyPlannerOptions& o) { o.acceleration_scale = 0.0; }},
+      {"max_acceleration", [](AssemblyPlannerOptions& o) { o.max_acceleration = -1.0; }},
+      {"gripper_force_n", [](AssemblyPlannerOptions& o) { o.gripper_force_n = 1.0; }},
+      {"max_rebuilds", [](AssemblyPlannerOptions& o) { o.max_rebuilds = -1; }},
+      {"rrt.time_budget_s", [](AssemblyPlannerOptions& o) { o.rrt.time_budget_s = 0.0; }},
+      {"rrt.range_rad", [](AssemblyPlannerOptions& o) { o.rrt.range_rad = -0.1; }},
+  };
+  EXPECT_NO_THROW(checkOptions(AssemblyPlannerOptions{}));
+  const AssemblyPlanRequest req = requestFor(1);
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    AssemblyPlannerOptions o;
+    c.set(o);
+    try {
+      checkOptions(o);
+      ADD_FAILURE() << "no exception";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(c.name), std::string::npos) << e.what();
+    }
+    EXPECT_THROW((void)planner().plan(req, o), std::invalid_argument);
+  }
+}
+
 }  // namespace
 }  // namespace twinsert::planning

@@ -82,10 +82,14 @@ int main(int argc, char** argv) {
       std::cout << " est. execution " << r.plan.estimatedDuration() << " s, handovers " << r.plan.handovers
                 << " (best angle " << r.plan.best_handover_angle_rad * 180 / 3.14159265 << " deg), placements "
                 << r.plan.placements << ", mating arm " << r.plan.mating_arm << "\n";
+      if (!execute)
+        std::cout << "    mating hand clearance at full insertion "
+                  << tools::matingHandClearance(cell, model, r.plan) * 1000 << " mm\n";
       for (const auto& stg : r.plan.stages)
         std::cout << "    " << std::setw(24) << std::left << stg.name << std::right << stg.estimated_time_s << " s\n";
       if (execute) {
-        std::cout << "    twin: " << (run.failure.empty() ? "assembled" : run.failure) << "\n    executed "
+        std::cout << "    twin: " << (run.failure.empty() ? "assembled" : run.failure) << "\n    mating hand clearance "
+                  << run.hand_clearance_m * 1000 << " mm (" << run.clearance_replans << " replans)\n    executed "
                   << run.execution.duration_s << " s simulated; at pre-assembly lateral "
                   << run.preassembly_lateral_error_m * 1000 << " mm, axial " << run.preassembly_axial_error_m * 1000
                   << " mm, angle " << run.preassembly_angle_error_rad * 180 / 3.14159265 << " deg; insertion "

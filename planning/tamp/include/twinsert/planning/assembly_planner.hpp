@@ -64,7 +64,10 @@ struct AssemblyPlannerOptions {
   double approach_distance_m = 0.07;  // pre-grasp 70 mm back along the hand (the authors' value)
   double lift_distance_m = 0.07;      // lift 70 mm up from the table
   double staging_offset_m = 0.05;     // mating part waits this far above its pre-assembly pose
-  double linear_speed_mps = 0.1;      // straight-line moves
+  // The mating hand must clear the assembly part by this much at full insertion: fingers flush
+  // with its sides pass an overlap test but catch its edge under the parts' pose error.
+  double hand_clearance_m = 0.001;
+  double linear_speed_mps = 0.1;  // straight-line moves
   double linear_accel_mps2 = 0.5;
   double velocity_scale = 1.0;      // joint motions, of the URDF limits
   double acceleration_scale = 1.0;  // of ArmJointLimits::max_acceleration

@@ -16,6 +16,7 @@ namespace twinsert::planning {
 struct ExecutionOptions {
   double start_tolerance_rad = 0.02;    // a motion step starts only this close to its first state
   double settle_tolerance_rad = 0.002;  // ... and ends when the arm is this close to its last one
+  double settle_speed_rad_s = 0.005;    // ... and every joint slower than this
   double settle_timeout_s = 2.0;        // after the trajectory's end
   double gripper_timeout_s = 3.0;
   double gripper_speed_mps = 0.1;
