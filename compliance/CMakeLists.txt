@@ -6,7 +6,7 @@ target_include_directories(twinsert_compliance PUBLIC include)
 target_link_libraries(twinsert_compliance PUBLIC twinsert::core PRIVATE twinsert_warnings nlohmann_json::nlohmann_json)
 
 if(TWINSERT_BUILD_TESTS)
-  add_executable(compliance_tests tests/test_search_math.cpp tests/test_insertion.cpp)
+  add_executable(compliance_tests tests/test_search_math.cpp tests/test_insertion.cpp tests/test_parameters.cpp)
   target_link_libraries(compliance_tests PRIVATE twinsert::compliance twinsert_warnings GTest::gtest_main
                                                  nlohmann_json::nlohmann_json)
   gtest_discover_tests(compliance_tests DISCOVERY_TIMEOUT 60)

@@ -29,6 +29,16 @@ const char* phaseName(Phase p) {
   return "unknown";
 }
 
+const char* strategyName(Strategy s) {
+  switch (s) {
+    case Strategy::Paper:
+      return "paper";
+    case Strategy::Guided:
+      return "guided";
+  }
+  return "unknown";
+}
+
 const char* abortReasonName(AbortReason r) {
   switch (r) {
     case AbortReason::None:
@@ -97,6 +107,12 @@ InsertionController::InsertionController(const core::ArmKinematics& kinematics, 
   requirePositive(params.impedance_max_speed_mps, "impedance_max_speed_mps");
   if (params.contact_force_n >= params.force_limit_n)
     throw std::invalid_argument("insertion parameter contact_force_n must be below force_limit_n");
+  if (params.strategy == Strategy::Guided) {
+    requirePositive(params.fast_approach_speed_mps, "fast_approach_speed_mps");
+    requirePositive(params.guided_pitch_m, "guided_pitch_m");
+    requirePositive(params.guided_search_speed_mps, "guided_search_speed_mps");
+    requirePositive(params.guided_insert_speed_mps, "guided_insert_speed_mps");
+  }
   if (!(goal.insertion_depth_m > 0.0) || !(goal.approach_distance_m >= 0.0) || !(goal.depth_tolerance_m > 0.0))
     throw std::invalid_argument("insertion goal needs depth > 0, approach distance >= 0 and tolerance > 0");
 }
@@ -138,6 +154,8 @@ void InsertionController::enterImpedance(double t, double depth) {
   impedance_origin_ = p_cmd_;
   seat_depth_ = depth;
   seat_since_ = t;
+  guided_feed_ = 0.0;
+  guided_feed_backed_off_ = false;
 }
 
 void InsertionController::abort(AbortReason reason, const std::string& message, double t) {
@@ -200,101 +218,18 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
   }
 
   switch (phase_) {
-    case Phase::LinearSearch: {
-      if (axial_force > params_.contact_force_n) {
-        contact_travel_ = travel(p);
-        // The servo lags its target: searching around the measured pose, not the command that is
-        // already ahead of it, keeps the arm from pressing on after contact.
-        p_cmd_ = p;
-        // Contact already below the nominal surface means the peg is in the hole (on its bottom or
-        // on a step): no search needed.
-        if (contact_travel_ - goal_.approach_distance_m > params_.surface_tolerance_m) {
-          contact_travel_ = goal_.approach_distance_m;
-          enterImpedance(t, depth);
-        } else {
-          spiral_ = std::make_unique<SpiralPath>(p_cmd_, v_, params_.spiral_start_radius_m, params_.spiral_pitch_m,
-                                                 params_.spiral_delta_theta_rad);
-          spiral_index_ = 0;
-          spiral_clock_ = 0.0;
-          spiral_axial_ = 0.0;
-          spiral_lateral_.setZero();
-          enter(Phase::SpiralSearch, t);
-        }
-        break;
-      }
-      if (travel(p_cmd_) > goal_.approach_distance_m + goal_.insertion_depth_m + params_.approach_overtravel_m) {
-        abort(AbortReason::NoContact, "travelled past the expected surface without contact", t);
-        break;
-      }
-      if (t - phase_t0_ > params_.linear_timeout_s) {
-        abort(AbortReason::PhaseTimeout, "linear search timed out", t);
-        break;
-      }
-      p_cmd_ += v_ * (params_.approach_speed_mps * dt_);
+    case Phase::LinearSearch:
+      stepLinear(s, t, depth, axial_force);
       break;
-    }
-    case Phase::SpiralSearch: {
-      // Found only when the force has gone and the peg has sunk: the grasp's compliance alone lets
-      // the TCP creep past the contact height while the peg is still on the surface.
-      if (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) {
-        result_.spiral_radius_at_find_m = spiral_->radius(spiral_index_);
-        enterImpedance(t, depth);
-        break;
-      }
-      if (spiral_->radius(spiral_index_ + 1) > params_.spiral_max_radius_m) {
-        abort(AbortReason::HoleNotFound, "spiral reached its maximum radius without finding the hole", t);
-        break;
-      }
-      if (t - phase_t0_ > params_.spiral_timeout_s) {
-        abort(AbortReason::PhaseTimeout, "spiral search timed out", t);
-        break;
-      }
-      if (axial_force >= params_.spiral_release_force_n) spiral_clock_ += dt_;
-      while (spiral_clock_ >= params_.spiral_step_time_s) {
-        spiral_clock_ -= params_.spiral_step_time_s;
-        ++spiral_index_;
-      }
-      // Between spiral points move linearly, so the arm sees a smooth path through the exact points.
-      const double a = spiral_clock_ / params_.spiral_step_time_s;
-      const Eigen::Vector3d lateral = (1.0 - a) * spiral_->point(spiral_index_) + a * spiral_->point(spiral_index_ + 1);
-      // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
-      spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
-      spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
-      const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
-      spiral_lateral_ += params_.spiral_lateral_admittance_mps_per_n *
-                         deadBand(lateral_force, params_.spiral_lateral_dead_band_n) * dt_;
-      p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
+    case Phase::SpiralSearch:
+      if (guided())
+        stepGuidedSearch(t, depth, axial_force, force);
+      else
+        stepSpiral(t, depth, axial_force, force);
       break;
-    }
-    case Phase::Impedance: {
-      if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m) {
-        enter(Phase::Succeeded, t);
-        break;
-      }
-      // Seated against the bottom: no progress while the push is held.
-      if (std::abs(depth - seat_depth_) > 0.0001 || axial_force < 0.7 * params_.impedance_push_force_n) {
-        seat_depth_ = depth;
-        seat_since_ = t;
-      } else if (t - seat_since_ >= params_.seat_time_s &&
-                 depth >= goal_.insertion_depth_m - params_.seat_tolerance_m) {
-        enter(Phase::Succeeded, t);
-        break;
-      }
-      if (t - phase_t0_ > params_.impedance_timeout_s) {
-        abort(AbortReason::Jammed, "impedance phase timed out short of full depth", t);
-        break;
-      }
-      const Eigen::Vector3d f_in = params_.impedance_push_force_n * v_ + deadBand(force, params_.impedance_dead_band_n);
-      const Eigen::Vector3d previous = impedance_.position();
-      Eigen::Vector3d next = impedance_.update(f_in);
-      const double max_step = params_.impedance_max_speed_mps * dt_;
-      if ((next - previous).norm() > max_step) {
-        next = previous + (next - previous).normalized() * max_step;
-        impedance_.reset(next);  // keep the law's history consistent with what was commanded
-      }
-      p_cmd_ = impedance_origin_ + next;
+    case Phase::Impedance:
+      stepImpedance(t, depth, axial_force, force);
       break;
-    }
     case Phase::Retract: {
       const Eigen::Vector3d to_start = p_start_ - p_cmd_;
       const double step = params_.retract_speed_mps * dt_;
@@ -311,6 +246,207 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
   }
   if (finished()) return phase_ == Phase::Succeeded ? core::ArmCommand{} : core::ArmCommand::stop();
   return commandTo(p_cmd_, s);
+}
+
+void InsertionController::stepLinear(const core::ArmState& s, double t, double depth, double axial_force) {
+  const Eigen::Vector3d p = s.T_world_tcp.translation();
+  if (axial_force > params_.contact_force_n) {
+    contact_travel_ = travel(p);
+    // The servo lags its target: searching around the measured pose, not the command that is
+    // already ahead of it, keeps the arm from pressing on after contact.
+    p_cmd_ = p;
+    // Contact already below the nominal surface means the peg is in the hole (on its bottom or on
+    // a step): no search needed.
+    if (contact_travel_ - goal_.approach_distance_m > params_.surface_tolerance_m) {
+      contact_travel_ = goal_.approach_distance_m;
+      enterImpedance(t, depth);
+      return;
+    }
+    spiral_ = std::make_unique<SpiralPath>(p_cmd_, v_, params_.spiral_start_radius_m, params_.spiral_pitch_m,
+                                           params_.spiral_delta_theta_rad);
+    spiral_index_ = 0;
+    spiral_clock_ = 0.0;
+    spiral_axial_ = 0.0;
+    spiral_lateral_.setZero();
+    guided_centre_ = p_cmd_;
+    guided_u_ = planeStartDirection(v_);
+    guided_theta_ = 0.0;
+    guided_radius_ = 0.0;
+    guided_resumes_ = 0;
+    enter(Phase::SpiralSearch, t);
+    return;
+  }
+  if (travel(p_cmd_) > goal_.approach_distance_m + goal_.insertion_depth_m + params_.approach_overtravel_m) {
+    abort(AbortReason::NoContact, "travelled past the expected surface without contact", t);
+    return;
+  }
+  if (t - phase_t0_ > params_.linear_timeout_s) {
+    abort(AbortReason::PhaseTimeout, "linear search timed out", t);
+    return;
+  }
+  // Guided: past the nominal surface by more than its tolerance without contact, the part is
+  // already in the hole: straight to the insertion, whose speed does not wait for the bottom.
+  if (guided() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
+    contact_travel_ = goal_.approach_distance_m;
+    p_cmd_ = p;
+    enterImpedance(t, depth);
+    return;
+  }
+  double speed = params_.approach_speed_mps;
+  // Guided: fast through the free space the plan vouches for, slow over the last part so that the
+  // contact is met at the same speed as the paper's (the same force overshoot). The measured pose
+  // decides, since the servo lags the command by a few cycles at speed.
+  if (guided() && travel(p) < goal_.approach_distance_m - params_.approach_slowdown_m) {
+    const double remaining = goal_.approach_distance_m - params_.approach_slowdown_m - travel(p_cmd_);
+    speed = std::clamp(remaining / dt_, params_.approach_speed_mps, params_.fast_approach_speed_mps);
+  }
+  p_cmd_ += v_ * (speed * dt_);
+}
+
+void InsertionController::stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
+  // Found only when the force has gone and the peg has sunk: the grasp's compliance alone lets the
+  // TCP creep past the contact height while the peg is still on the surface.
+  if (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) {
+    result_.spiral_radius_at_find_m = spiral_->radius(spiral_index_);
+    enterImpedance(t, depth);
+    return;
+  }
+  if (spiral_->radius(spiral_index_ + 1) > params_.spiral_max_radius_m) {
+    abort(AbortReason::HoleNotFound, "spiral reached its maximum radius without finding the hole", t);
+    return;
+  }
+  if (t - phase_t0_ > params_.spiral_timeout_s) {
+    abort(AbortReason::PhaseTimeout, "spiral search timed out", t);
+    return;
+  }
+  if (axial_force >= params_.spiral_release_force_n) spiral_clock_ += dt_;
+  while (spiral_clock_ >= params_.spiral_step_time_s) {
+    spiral_clock_ -= params_.spiral_step_time_s;
+    ++spiral_index_;
+  }
+  // Between spiral points move linearly, so the arm sees a smooth path through the exact points.
+  const double a = spiral_clock_ / params_.spiral_step_time_s;
+  const Eigen::Vector3d lateral = (1.0 - a) * spiral_->point(spiral_index_) + a * spiral_->point(spiral_index_ + 1);
+  // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
+  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
+  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
+  spiral_lateral_ +=
+      params_.spiral_lateral_admittance_mps_per_n * deadBand(lateral_force, params_.spiral_lateral_dead_band_n) * dt_;
+  p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
+}
+
+void InsertionController::stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
+  if (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) {
+    result_.spiral_radius_at_find_m = guided_radius_;
+    enterImpedance(t, depth);
+    return;
+  }
+  if (guided_radius_ > params_.spiral_max_radius_m) {
+    abort(AbortReason::HoleNotFound, "search reached its maximum radius without finding the hole", t);
+    return;
+  }
+  if (t - phase_t0_ > params_.spiral_timeout_s) {
+    abort(AbortReason::PhaseTimeout, "search timed out", t);
+    return;
+  }
+  const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
+  // The reference waits while the part is caught on an edge (lateral force) or is dropping (the
+  // release criterion), so the search never drags a part that has begun to enter.
+  // A catch slows the reference to a crawl rather than stopping it, so friction alone cannot hold
+  // the search for ever.
+  // Friction alone keeps |F_lateral| ≤ μ F_axial; beyond guided_edge_ratio × F_axial (a bound on μ)
+  // the contact normal leans over: an edge or a chamfer, the side of the hole.
+  const double friction_bound = params_.guided_edge_ratio * std::max(axial_force, 0.0);
+  const bool caught = lateral_force.norm() > std::max(params_.guided_stall_force_n, friction_bound);
+  if (axial_force >= params_.spiral_release_force_n) {
+    // Archimedean spiral r = r0 + p θ / 2π followed at a constant path speed: dθ = ds / sqrt(r² + (p/2π)²).
+    const double b = params_.guided_pitch_m / (2.0 * M_PI);
+    const double ds = params_.guided_search_speed_mps * dt_ * (caught ? 0.2 : 1.0);
+    const double r = std::max(guided_radius_, params_.spiral_start_radius_m);
+    guided_theta_ += ds / std::sqrt(r * r + b * b);
+    guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
+  }
+  const Eigen::Vector3d lateral = guided_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
+  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  // Wrench guidance: a part caught on the hole's edge is pushed by the wall towards the hole; the
+  // admittance follows that push while the reference waits.
+  // Only the part of the lateral force that friction cannot explain is followed: friction drags
+  // against the motion and following it would only slow the search.
+  spiral_lateral_ += params_.guided_lateral_admittance_mps_per_n *
+                     deadBand(lateral_force, std::max(params_.spiral_lateral_dead_band_n, friction_bound)) * dt_;
+  // The admittance may carry the part anywhere inside the search radius (the wall's push is the
+  // best hint there is), but not beyond it.
+  const double max_offset = params_.spiral_max_radius_m;
+  if (spiral_lateral_.norm() > max_offset) spiral_lateral_ *= max_offset / spiral_lateral_.norm();
+  p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
+}
+
+void InsertionController::stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
+  if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m) {
+    enter(Phase::Succeeded, t);
+    return;
+  }
+  const double seat_time = guided() ? params_.guided_seat_time_s : params_.seat_time_s;
+  // Seated against the bottom: no progress while the push is held.
+  if (std::abs(depth - seat_depth_) > 0.0001 || axial_force < 0.7 * params_.impedance_push_force_n) {
+    seat_depth_ = depth;
+    seat_since_ = t;
+  } else if (t - seat_since_ >= seat_time && depth >= goal_.insertion_depth_m - params_.seat_tolerance_m) {
+    enter(Phase::Succeeded, t);
+    return;
+  }
+  // Guided: held without progress well short of the depth the plan expects, after a search
+  // that only looked like a find (the part dipped into a chamfer and stopped on the hole's edge):
+  // back to the search where it left off, rather than pushing until the timeout.
+  // Only near the surface (within seat_tolerance_m, a chamfer's reach): deeper, the part is in
+  // and has met a step of the counterpart, which the impedance law has to push through.
+  if (guided() && spiral_ != nullptr && t - seat_since_ >= params_.guided_resume_time_s &&
+      depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
+      guided_resumes_ < 5) {
+    ++guided_resumes_;
+    // The search's axial offset takes over where the insertion left the command: no jump.
+    spiral_axial_ = (p_cmd_ - guided_centre_).dot(v_);
+    spiral_lateral_ =
+        p_cmd_ - guided_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+    enter(Phase::SpiralSearch, t);
+    return;
+  }
+  if (t - phase_t0_ > params_.impedance_timeout_s) {
+    abort(AbortReason::Jammed, "impedance phase timed out short of full depth", t);
+    return;
+  }
+  Eigen::Vector3d f_in;
+  if (guided()) {
+    // Axial and lateral contact forces with separate bands: the axial one as the paper's, the
+    // lateral one light, so the walls centre the part instead of carrying a preload.
+    const Eigen::Vector3d axial = force.dot(v_) * v_;
+    f_in = params_.impedance_push_force_n * v_ + deadBand(axial, params_.impedance_dead_band_n) +
+           deadBand(force - axial, params_.guided_lateral_dead_band_n);
+    // Feed-forward while the part slides freely (axial resistance below the contact threshold) and
+    // is short of the slow zone before the nominal bottom; the paper's impedance law (its gains,
+    // stable against stiff contact) does the rest.
+    const double speed = std::max(0.0, params_.guided_insert_speed_mps - params_.approach_speed_mps);
+    if (axial_force < params_.impedance_dead_band_n && goal_.insertion_depth_m - depth > params_.guided_slow_zone_m) {
+      guided_feed_ += speed * dt_;
+    } else if (axial_force > params_.contact_force_n && !guided_feed_backed_off_) {
+      // An obstacle met at speed (a step the plan did not expect): take back what the servo lag
+      // carried past it, once, and leave the rest to the impedance law.
+      guided_feed_ = std::max(0.0, guided_feed_ - 4.0 * speed * dt_);
+      guided_feed_backed_off_ = true;
+    }
+  } else {
+    f_in = params_.impedance_push_force_n * v_ + deadBand(force, params_.impedance_dead_band_n);
+  }
+  const Eigen::Vector3d previous = impedance_.position();
+  Eigen::Vector3d next = impedance_.update(f_in);
+  const double max_step = params_.impedance_max_speed_mps * dt_;
+  if ((next - previous).norm() > max_step) {
+    next = previous + (next - previous).normalized() * max_step;
+    impedance_.reset(next);  // keep the law's history consistent with what was commanded
+  }
+  p_cmd_ = impedance_origin_ + next + v_ * guided_feed_;
 }
 
 void writeTraceCsv(const std::vector<TraceSample>& trace, std::ostream& out) {

@@ -1,6 +1,11 @@
 #include "twinsert/compliance/parameters.hpp"
 
+#include <algorithm>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
 #include <stdexcept>
 
 namespace twinsert::compliance {
@@ -37,6 +42,18 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"spiral_timeout_s", &P::spiral_timeout_s, 0.01, 600.0},
       {"impedance_timeout_s", &P::impedance_timeout_s, 0.01, 600.0},
       {"retract_speed_mps", &P::retract_speed_mps, 1e-4, 0.1},
+      {"fast_approach_speed_mps", &P::fast_approach_speed_mps, 1e-4, 0.1},
+      {"approach_slowdown_m", &P::approach_slowdown_m, 0.0, 0.05},
+      {"guided_pitch_m", &P::guided_pitch_m, 1e-5, 0.01},
+      {"guided_search_speed_mps", &P::guided_search_speed_mps, 1e-4, 0.05},
+      {"guided_stall_force_n", &P::guided_stall_force_n, 0.0, 100.0},
+      {"guided_edge_ratio", &P::guided_edge_ratio, 0.0, 10.0},
+      {"guided_lateral_admittance_mps_per_n", &P::guided_lateral_admittance_mps_per_n, 0.0, 0.01},
+      {"guided_insert_speed_mps", &P::guided_insert_speed_mps, 1e-4, 0.1},
+      {"guided_slow_zone_m", &P::guided_slow_zone_m, 0.0, 0.05},
+      {"guided_lateral_dead_band_n", &P::guided_lateral_dead_band_n, 0.0, 50.0},
+      {"guided_seat_time_s", &P::guided_seat_time_s, 0.0, 10.0},
+      {"guided_resume_time_s", &P::guided_resume_time_s, 0.01, 10.0},
   };
   return table;
 }
@@ -47,21 +64,54 @@ const NumericParameterInfo* findNumericInsertionParameter(const std::string& nam
   return nullptr;
 }
 
+const std::vector<ChoiceParameterInfo>& choiceInsertionParameters() {
+  static const std::vector<ChoiceParameterInfo> table = {
+      {"strategy", {"paper", "guided"}},
+      {"impedance_law", {"paper", "spring_to_start"}},
+  };
+  return table;
+}
+
+const ChoiceParameterInfo* findChoiceInsertionParameter(const std::string& name) {
+  for (const ChoiceParameterInfo& c : choiceInsertionParameters())
+    if (name == c.name) return &c;
+  return nullptr;
+}
+
+std::vector<std::string> strategyNames() { return findChoiceInsertionParameter("strategy")->choices; }
+
+Strategy parseStrategy(const std::string& name) {
+  for (Strategy s : {Strategy::Paper, Strategy::Guided})
+    if (name == strategyName(s)) return s;
+  std::string known;
+  for (const auto& n : strategyNames()) known += (known.empty() ? "" : ", ") + n;
+  throw std::invalid_argument("strategy must be one of " + known + ", got '" + name + "'");
+}
+
+std::string choiceInsertionParameter(const InsertionParameters& params, const std::string& name) {
+  if (name == "strategy") return strategyName(params.strategy);
+  if (name == "impedance_law") return params.impedance_law == ImpedanceLaw::Paper ? "paper" : "spring_to_start";
+  throw std::invalid_argument("'" + name + "' is not a choice insertion parameter");
+}
+
 std::vector<std::string> insertionParameterNames() {
   std::vector<std::string> names;
   for (const NumericParameterInfo& p : numericInsertionParameters()) names.emplace_back(p.name);
-  names.emplace_back("impedance_law");
+  for (const ChoiceParameterInfo& c : choiceInsertionParameters()) names.emplace_back(c.name);
   return names;
 }
 
 void setInsertionParameter(InsertionParameters& params, const std::string& name, const std::string& value) {
-  if (name == "impedance_law") {
-    if (value == "paper") {
-      params.impedance_law = ImpedanceLaw::Paper;
-    } else if (value == "spring_to_start") {
-      params.impedance_law = ImpedanceLaw::SpringToStart;
+  if (const ChoiceParameterInfo* c = findChoiceInsertionParameter(name)) {
+    if (std::find(c->choices.begin(), c->choices.end(), value) == c->choices.end()) {
+      std::string known;
+      for (const auto& n : c->choices) known += (known.empty() ? "" : " or ") + n;
+      throw std::invalid_argument(name + " must be " + known + ", got '" + value + "'");
+    }
+    if (name == "strategy") {
+      params.strategy = parseStrategy(value);
     } else {
-      throw std::invalid_argument("impedance_law must be paper or spring_to_start, got '" + value + "'");
+      params.impedance_law = value == "paper" ? ImpedanceLaw::Paper : ImpedanceLaw::SpringToStart;
     }
     return;
   }
@@ -79,6 +129,96 @@ void setInsertionParameter(InsertionParameters& params, const std::string& name,
     throw std::invalid_argument(name + " must be in [" + std::to_string(p->min) + ", " + std::to_string(p->max) +
                                 "], got " + value);
   params.*(p->member) = x;
+}
+
+namespace {
+
+// One JSON value as the text setInsertionParameter takes, checked for its kind.
+std::string parameterValueText(const std::string& name, const nlohmann::json& v) {
+  if (findChoiceInsertionParameter(name) != nullptr) {
+    if (!v.is_string()) throw std::invalid_argument(name + " needs a string, got " + v.dump());
+    return v.get<std::string>();
+  }
+  if (findNumericInsertionParameter(name) != nullptr) {
+    if (!v.is_number()) throw std::invalid_argument(name + " needs a number, got " + v.dump());
+    std::ostringstream os;
+    os.precision(17);
+    os << v.get<double>();
+    return os.str();
+  }
+  return v.dump();  // an unknown name: setInsertionParameter names the known ones
+}
+
+void applyParameterObject(InsertionParameters& params, const nlohmann::json& obj, const std::string& where) {
+  if (!obj.is_object()) throw std::invalid_argument(where + " must be an object");
+  for (const auto& [key, value] : obj.items()) {
+    try {
+      setInsertionParameter(params, key, parameterValueText(key, value));
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(where + "." + key + ": " + e.what());
+    }
+  }
+}
+
+}  // namespace
+
+void applyInsertionParameterText(InsertionParameters& params, const std::string& text, const std::string& source,
+                                 const std::string& strategy) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(source + ": not valid JSON: " + e.what());
+  }
+  if (!j.is_object()) throw std::invalid_argument(source + ": must be a JSON object");
+  for (const auto& [key, value] : j.items()) {
+    if (key != "format" && key != "assembly" && key != "description" && key != "parameters" && key != "strategies")
+      throw std::invalid_argument(source + ": unknown key '" + key +
+                                  "' (known: format, assembly, description, parameters, strategies)");
+  }
+  if (!j.contains("format") || j["format"] != "twinsert-compliance-1")
+    throw std::invalid_argument(source + ": format must be \"twinsert-compliance-1\"");
+  if (j.contains("assembly") && !j["assembly"].is_string())
+    throw std::invalid_argument(source + ": assembly must be a string");
+  if (j.contains("description") && !j["description"].is_string())
+    throw std::invalid_argument(source + ": description must be a string");
+  InsertionParameters out = params;  // all or nothing
+  if (!strategy.empty()) out.strategy = parseStrategy(strategy);
+  if (j.contains("parameters")) applyParameterObject(out, j["parameters"], source + ": parameters");
+  if (j.contains("strategies")) {
+    const nlohmann::json& st = j["strategies"];
+    if (!st.is_object()) throw std::invalid_argument(source + ": strategies must be an object");
+    const auto known = strategyNames();
+    for (const auto& [name, section] : st.items()) {
+      if (std::find(known.begin(), known.end(), name) == known.end())
+        throw std::invalid_argument(source + ": strategies." + name + ": not a strategy (known: paper, guided)");
+      if (section.contains("strategy"))
+        throw std::invalid_argument(source + ": strategies." + name + ".strategy: not allowed inside a section");
+    }
+    const std::string chosen = strategy.empty() ? std::string(strategyName(out.strategy)) : strategy;
+    if (!strategy.empty()) out.strategy = parseStrategy(strategy);  // over the file's "parameters"
+    // Every section is checked, the chosen one applied.
+    for (const auto& [name, section] : st.items()) {
+      InsertionParameters probe = out;
+      applyParameterObject(probe, section, source + ": strategies." + name);
+      if (name == chosen) out = probe;
+    }
+  }
+  params = out;
+}
+
+void applyInsertionParameterFile(InsertionParameters& params, const std::string& path, const std::string& strategy) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(path + ": cannot read the parameter file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  applyInsertionParameterText(params, text.str(), path, strategy);
+}
+
+std::string insertionParameterFileFor(const std::string& dir, const std::string& assembly) {
+  std::error_code ec;
+  const std::filesystem::path p = std::filesystem::path(dir) / (assembly + ".json");
+  return std::filesystem::is_regular_file(p, ec) ? p.string() : std::string();
 }
 
 }  // namespace twinsert::compliance

@@ -273,5 +273,82 @@ TEST(Insertion, TraceExportsEveryCycle) {
   EXPECT_NEAR(json["t_s"][24].get<double>(), 24 * ScriptedArm::kPeriod, 1e-12);
 }
 
+TEST(InsertionGuided, FindsAnOffsetHoleAndInsertsToFullDepthFasterThanThePaper) {
+  double total[2];
+  for (int k = 0; k < 2; ++k) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    InsertionParameters params;
+    params.strategy = k == 0 ? Strategy::Paper : Strategy::Guided;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    const Eigen::Vector2d hole = start.head<2>() + Eigen::Vector2d(0.0012, -0.0009);
+    arm.setWrench(surfaceWithHole(start, hole, 0.0004));
+    c.start(arm.state());
+    while (!c.finished() && arm.cycles() < 20000) arm.apply(c.step(arm.state()));
+    ASSERT_TRUE(c.result().success) << strategyName(params.strategy) << ": " << abortReasonName(c.result().reason)
+                                    << ": " << c.result().message;
+    EXPECT_GT(c.result().phase_time_s[1], 0.0);
+    EXPECT_GE(c.result().final_depth_m, kDepth - 0.0005);
+    EXPECT_LT(c.result().peak_force_n, params.force_limit_n);
+    EXPECT_LT((arm.state().T_world_tcp.translation().head<2>() - hole).norm(), 0.0004);
+    total[k] = c.result().total_time_s;
+  }
+  EXPECT_LT(total[1] * 1.5, total[0]) << "paper " << total[0] << " s, guided " << total[1] << " s";
+}
+
+TEST(InsertionGuided, ApproachesFastThenMeetsTheSurfaceAtTheContactSpeed) {
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  InsertionParameters params;
+  params.strategy = Strategy::Guided;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  arm.setWrench(surfaceWithHole(start, Eigen::Vector2d(5, 5), 0.001));
+  c.start(arm.state());
+  double last_z = start.z(), speed = 0.0, speed_at_contact = 0.0;
+  while (c.phase() == Phase::LinearSearch && arm.cycles() < 2000) {
+    speed_at_contact = speed;  // of the last cycle that still moved along v
+    arm.apply(c.step(arm.state()));
+    const double z = arm.state().T_world_tcp.translation().z();
+    speed = (last_z - z) / ScriptedArm::kPeriod;
+    last_z = z;
+  }
+  ASSERT_EQ(c.phase(), Phase::SpiralSearch);
+  EXPECT_NEAR(speed_at_contact, params.approach_speed_mps, 1e-6);
+  const double paper_time = (kApproach + 8.0 / 2e4) / params.approach_speed_mps;
+  EXPECT_LT(c.result().phase_time_s[0], 0.6 * paper_time);
+}
+
+TEST(InsertionGuided, PartAlreadyOverTheHoleGoesStraightToTheInsertion) {
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  InsertionParameters params;
+  params.strategy = Strategy::Guided;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  arm.setWrench(surfaceWithHole(start, start.head<2>(), 0.001));
+  c.start(arm.state());
+  while (c.phase() == Phase::LinearSearch && arm.cycles() < 2000) arm.apply(c.step(arm.state()));
+  EXPECT_EQ(c.phase(), Phase::Impedance);
+  while (!c.finished() && arm.cycles() < 5000) arm.apply(c.step(arm.state()));
+  EXPECT_TRUE(c.result().success) << c.result().message;
+  EXPECT_EQ(c.result().phase_time_s[1], 0.0);
+}
+
+TEST(InsertionGuided, HoleBeyondTheSearchRadiusFailsCleanlyAndRetracts) {
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  InsertionParameters params;
+  params.strategy = Strategy::Guided;
+  params.spiral_max_radius_m = 0.002;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  arm.setWrench(surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.0, 0.004), 0.0004));
+  c.start(arm.state());
+  while (!c.finished() && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+  EXPECT_EQ(c.phase(), Phase::Failed);
+  EXPECT_EQ(c.result().reason, AbortReason::HoleNotFound);
+  EXPECT_LT(c.result().peak_force_n, params.force_limit_n);
+  EXPECT_LT((arm.state().T_world_tcp.translation() - start).norm(), 0.0005) << "retracted to the start pose";
+  EXPECT_GT(c.result().retract_time_s, 0.0);
+}
+
 }  // namespace
 }  // namespace twinsert::compliance

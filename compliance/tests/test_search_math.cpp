@@ -87,7 +87,7 @@ TEST(InsertionParameters, EveryNameSetsItsFieldAndBadValuesAreRefused) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("spiral_pitch_m"), std::string::npos) << "lists the known names";
   }
-  EXPECT_EQ(insertionParameterNames().size(), numericInsertionParameters().size() + 1);
+  EXPECT_EQ(insertionParameterNames().size(), numericInsertionParameters().size() + choiceInsertionParameters().size());
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <stdexcept>
 
 #include "twinsert/compliance/parameters.hpp"
 #include "twinsert/core/part_model.hpp"
@@ -49,7 +50,8 @@ std::vector<std::string> insertionParameterNames() { return compliance::insertio
 Json insertionParametersToJson(const compliance::InsertionParameters& p) {
   Json j = Json::object();
   for (const auto& n : compliance::numericInsertionParameters()) j[n.name] = p.*(n.member);
-  j["impedance_law"] = p.impedance_law == compliance::ImpedanceLaw::Paper ? "paper" : "spring_to_start";
+  for (const auto& c : compliance::choiceInsertionParameters())
+    j[c.name] = compliance::choiceInsertionParameter(p, c.name);
   return j;
 }
 
@@ -64,7 +66,18 @@ InsertSpec parseInsertRequest(const ParamReader& params, const core::CellDescrip
     for (const auto& a : cell.arms) names += (names.empty() ? "" : ", ") + a.name;
     params.fail("arm", "'" + spec.arm + "' is not an arm of this cell (arms: " + names + ")");
   }
-  (void)params.optionalChoice("strategy", {"paper"});  // the one strategy compliance/ offers today
+  // The strategy: a name from compliance's parameter table (also settable as parameters.strategy).
+  std::string strategy;
+  if (auto st = params.optionalString("strategy")) {
+    try {
+      spec.parameters.strategy = compliance::parseStrategy(*st);
+    } catch (const std::invalid_argument& e) {
+      params.fail("strategy", e.what());
+    }
+    strategy = *st;
+  } else if (auto p = params.optionalObject("parameters"); p && p->has("strategy")) {
+    strategy = p->optionalString("strategy").value_or("");
+  }
 
   AssemblyGoal from_assembly;
   if (auto assembly = params.optionalString("assembly")) {
@@ -79,6 +92,17 @@ InsertSpec parseInsertRequest(const ParamReader& params, const core::CellDescrip
     }
     spec.assembly = *assembly;
     from_assembly = readAssemblyGoal(parts_dir + "/" + *assembly);
+    // The assembly's tuned parameters (assets/compliance/<assembly>.json beside the parts folder),
+    // under the request's own "parameters".
+    const std::string file = compliance::insertionParameterFileFor(
+        (std::filesystem::path(parts_dir).lexically_normal().parent_path() / "compliance").string(), *assembly);
+    if (!file.empty()) {
+      try {
+        compliance::applyInsertionParameterFile(spec.parameters, file, strategy);
+      } catch (const std::invalid_argument& e) {
+        throw ProtocolError(ErrorCode::InternalError, std::string("bad assembly parameter file: ") + e.what());
+      }
+    }
   }
 
   compliance::InsertionGoal& goal = spec.goal;
@@ -112,10 +136,15 @@ InsertSpec parseInsertRequest(const ParamReader& params, const core::CellDescrip
       const compliance::NumericParameterInfo* n = compliance::findNumericInsertionParameter(key);
       if (n != nullptr) {
         spec.parameters.*(n->member) = p->number(key, n->min, n->max);
-      } else if (key == "impedance_law") {
-        spec.parameters.impedance_law = p->choice(key, {"paper", "spring_to_start"}) == "paper"
-                                            ? compliance::ImpedanceLaw::Paper
-                                            : compliance::ImpedanceLaw::SpringToStart;
+      } else if (compliance::findChoiceInsertionParameter(key) != nullptr) {
+        const std::string text = p->string(key);
+        try {
+          compliance::setInsertionParameter(spec.parameters, key, text);
+        } catch (const std::invalid_argument& e) {
+          p->fail(key, e.what());
+        }
+        if (key == "strategy" && params.has("strategy") && text != strategy)
+          p->fail(key, "'" + text + "' contradicts " + params.fieldPath("strategy") + " '" + strategy + "'");
       } else {
         std::string names;
         for (const auto& s : insertionParameterNames()) names += (names.empty() ? "" : ", ") + s;

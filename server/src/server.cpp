@@ -15,6 +15,7 @@
 #include "twinsert/server/insert_request.hpp"
 #include "twinsert/server/jobs.hpp"
 #include "twinsert/server/planning_service.hpp"
+#include "twinsert/compliance/parameters.hpp"
 
 #ifndef TWINSERT_ASSETS_DIR
 #define TWINSERT_ASSETS_DIR "assets"
@@ -371,7 +372,7 @@ Json Server::Impl::describe() const {
               {"fixtures", fixtures},
               {"parts", backend->partNames()},
               {"assemblies", listAssemblyNames(options.parts_dir)},
-              {"strategies", {"paper"}},
+              {"strategies", compliance::strategyNames()},
               {"insertion_parameters", insertionParametersToJson({})}};
 }
 

@@ -5,7 +5,7 @@ target_link_libraries(twinsert_insertion_trials PUBLIC twinsert::twin twinsert::
                       PRIVATE twinsert_warnings nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(twinsert-trials src/main.cpp)
-target_link_libraries(twinsert-trials PRIVATE twinsert_insertion_trials twinsert_warnings)
+target_link_libraries(twinsert-trials PRIVATE twinsert_insertion_trials twinsert_warnings nlohmann_json::nlohmann_json)
 target_compile_definitions(twinsert-trials PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
 
 if(TWINSERT_BUILD_TESTS)

@@ -1,5 +1,6 @@
-// twinsert-trials --assembly NAME --strategy NAME --trials N --seed S [--json OUT] [--threads T]
-// Runs N seeded insertion trials on the twin and prints the summary (and writes JSON).
+// twinsert-trials --assembly NAME --strategy NAME[,NAME...] --trials N --seed S [--json OUT] [--threads T]
+// Runs N seeded insertion trials on the twin per strategy (the same seeds, so the same sampled
+// errors, for each) and prints the summaries, a side-by-side comparison, and writes JSON.
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
@@ -10,6 +11,8 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "twinsert/compliance/parameters.hpp"
 #include "twinsert/core/errors.hpp"
 #include "twinsert/trials/insertion_trials.hpp"
@@ -18,10 +21,14 @@ namespace {
 
 int usage(const std::string& why) {
   std::cerr << "twinsert-trials: " << why << "\n"
-            << "usage: twinsert-trials --assembly NAME [--strategy paper] [--trials N] [--seed S] [--json OUT]\n"
-            << "                       [--threads T] [--cell FILE] [--no-noise] [--trace-csv FILE]\n"
+            << "usage: twinsert-trials --assembly NAME [--strategy paper|guided|paper,guided] [--trials N] [--seed S]\n"
+            << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--trace-csv FILE]\n"
+            << "                       [--params-file FILE | --no-params-file] [--hole-offset-mm X,Y]\n"
             << "                       [--param NAME=VALUE ...]   (insertion parameters, e.g. spiral_pitch_m=0.0004)\n"
-            << "--trace-csv writes the controller trace of the first trial (seed S)\n"
+            << "several strategies run on the same seeds and are compared side by side\n"
+            << "--params-file defaults to assets/compliance/NAME.json when it exists; --param applies after it\n"
+            << "--trace-csv writes the controller trace of the first trial (seed S); with several strategies\n"
+            << "            one file each, the strategy's name before the extension\n"
             << "assemblies: square_peg and those under assets/parts\n";
   return 2;
 }
@@ -36,12 +43,16 @@ int main(int argc, char** argv) {
       {"--seed", "1"},
       {"--threads", std::to_string(std::max(1u, std::thread::hardware_concurrency()))},
       {"--cell", std::string(TWINSERT_ASSETS_DIR) + "/cells/dual_ur3.json"}};
-  bool noise = true;
+  bool noise = true, use_params_file = true;
   std::vector<std::pair<std::string, std::string>> overrides;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--no-noise") {
       noise = false;
+      continue;
+    }
+    if (a == "--no-params-file") {
+      use_params_file = false;
       continue;
     }
     if (a == "--param") {
@@ -54,12 +65,24 @@ int main(int argc, char** argv) {
     if (a == "--help" || a == "-h") return usage("runs seeded insertion trials on the twin") == 2 ? 0 : 0;
     if (a.rfind("--", 0) != 0 || i + 1 >= argc) return usage("unexpected argument '" + a + "'");
     if (a != "--assembly" && a != "--strategy" && a != "--trials" && a != "--seed" && a != "--json" &&
-        a != "--threads" && a != "--cell" && a != "--trace-csv")
+        a != "--threads" && a != "--cell" && a != "--trace-csv" && a != "--params-file" && a != "--hole-offset-mm")
       return usage("unknown option '" + a + "'");
     opt[a] = argv[++i];
   }
   if (!opt.count("--assembly")) return usage("--assembly is required");
-  if (opt["--strategy"] != "paper") return usage("unknown strategy '" + opt["--strategy"] + "' (known: paper)");
+  std::vector<std::string> strategies;
+  for (size_t b = 0; b <= opt["--strategy"].size();) {
+    const size_t e = std::min(opt["--strategy"].find(',', b), opt["--strategy"].size());
+    strategies.push_back(opt["--strategy"].substr(b, e - b));
+    b = e + 1;
+  }
+  for (const auto& st : strategies) {
+    try {
+      compliance::parseStrategy(st);
+    } catch (const std::invalid_argument& e) {
+      return usage(std::string("--strategy: ") + e.what());
+    }
+  }
   int trials = 0, threads = 0;
   unsigned long long seed = 0;
   try {
@@ -85,39 +108,119 @@ int main(int argc, char** argv) {
       }
       task = trials::taskFromAssembly(cell, core::loadAssembly(parts_dir + "/" + opt["--assembly"]));
     }
-    trials::TrialOptions options;
-    options.errors.sensor_noise = noise;
-    for (const auto& [name, value] : overrides) {
+    std::string params_file;
+    if (opt.count("--params-file")) {
+      if (!use_params_file) return usage("--params-file and --no-params-file exclude each other");
+      params_file = opt["--params-file"];
+    } else if (use_params_file) {
+      params_file =
+          compliance::insertionParameterFileFor(std::string(TWINSERT_ASSETS_DIR) + "/compliance", opt["--assembly"]);
+    }
+    nlohmann::json report = nlohmann::json::array();
+    std::vector<trials::Summary> summaries;
+    for (const std::string& strategy : strategies) {
+      trials::TrialOptions options;
+      options.errors.sensor_noise = noise;
+      if (opt.count("--hole-offset-mm")) {
+        // A fixed hole offset (in the plane normal to the insertion axis) instead of the sampled one.
+        const std::string& xy = opt["--hole-offset-mm"];
+        const auto comma = xy.find(',');
+        try {
+          if (comma == std::string::npos) throw std::invalid_argument("no comma");
+          options.errors.hole_position_sigma_m = 0.0;
+          options.errors.hole_position_bias_m =
+              Eigen::Vector2d(std::stod(xy.substr(0, comma)), std::stod(xy.substr(comma + 1))) * 1e-3;
+        } catch (const std::exception&) {
+          return usage("--hole-offset-mm takes X,Y in millimetres, got '" + xy + "'");
+        }
+      }
+      options.params.strategy = compliance::parseStrategy(strategy);
       try {
-        compliance::setInsertionParameter(options.params, name, value);
+        if (!params_file.empty()) compliance::applyInsertionParameterFile(options.params, params_file, strategy);
+        for (const auto& [name, value] : overrides) {
+          try {
+            compliance::setInsertionParameter(options.params, name, value);
+          } catch (const std::invalid_argument& e) {
+            return usage(std::string("--param ") + e.what());
+          }
+        }
       } catch (const std::invalid_argument& e) {
-        return usage(std::string("--param ") + e.what());
+        std::cerr << "twinsert-trials: " << e.what() << "\n";
+        return 2;
+      }
+      if (options.params.strategy != compliance::parseStrategy(strategy))
+        return usage("--param strategy=... conflicts with --strategy " + strategy);
+      if (opt.count("--trace-csv")) {
+        trials::TrialOptions traced = options;
+        traced.keep_trace = true;
+        const trials::TrialOutcome first = trials::runTrial(cell, task, traced, seed);
+        std::string path = opt["--trace-csv"];
+        if (strategies.size() > 1) {
+          const auto dot = path.rfind('.');
+          const auto slash = path.rfind('/');
+          const bool has_ext = dot != std::string::npos && (slash == std::string::npos || dot > slash);
+          path = has_ext ? path.substr(0, dot) + "_" + strategy + path.substr(dot) : path + "_" + strategy;
+        }
+        std::ofstream csv(path);
+        if (!csv) throw std::runtime_error("cannot write " + path);
+        compliance::writeTraceCsv(first.trace, csv);
+      }
+      const auto outcomes = trials::runTrials(cell, task, options, trials, seed, threads);
+      const trials::Summary s = trials::summarize(outcomes);
+      summaries.push_back(s);
+      std::printf("%s / %s: %d/%d succeeded (%.1f%%, Wilson 95%% [%.1f, %.1f]%%)\n", task.name.c_str(),
+                  strategy.c_str(), s.successes, s.trials, 100 * s.success_rate, 100 * s.wilson_low,
+                  100 * s.wilson_high);
+      std::printf(
+          "  time (s, median / p90): linear %.2f / %.2f, spiral %.2f / %.2f, impedance %.2f / %.2f, total %.2f / "
+          "%.2f\n",
+          s.linear_s.median, s.linear_s.p90, s.spiral_s.median, s.spiral_s.p90, s.impedance_s.median, s.impedance_s.p90,
+          s.total_s.median, s.total_s.p90);
+      std::printf("  peak force median %.1f N, max %.1f N; peak torque max %.2f N m; max penetration %.3f mm\n",
+                  s.peak_force_median_n, s.peak_force_max_n, s.peak_torque_max_nm, s.max_penetration_m * 1e3);
+      for (const auto& [reason, count] : s.failures) std::printf("  failure %s: %d\n", reason.c_str(), count);
+      nlohmann::json j = nlohmann::json::parse(trials::summaryToJson(task.name, strategy, s, outcomes));
+      nlohmann::json p = nlohmann::json::object();
+      for (const auto& n : compliance::numericInsertionParameters()) p[n.name] = options.params.*(n.member);
+      for (const auto& c : compliance::choiceInsertionParameters())
+        p[c.name] = compliance::choiceInsertionParameter(options.params, c.name);
+      j["parameters"] = p;
+      j["parameter_file"] = params_file;
+      j["seeds"] = {seed, seed + static_cast<unsigned long long>(trials) - 1};
+      report.push_back(j);
+    }
+    if (strategies.size() > 1) {
+      // Side by side on the same seeds: medians over each strategy's successes, and per seed where
+      // both succeeded (the fair comparison: the same sampled errors).
+      std::printf("side by side (seeds %llu..%llu):\n", seed, seed + static_cast<unsigned long long>(trials) - 1);
+      const auto& base = report[0]["per_trial"];
+      for (size_t k = 1; k < strategies.size(); ++k) {
+        const auto& other = report[k]["per_trial"];
+        std::vector<double> ratio;
+        for (size_t i = 0; i < base.size(); ++i) {
+          if (base[i]["success"].get<bool>() && other[i]["success"].get<bool>())
+            ratio.push_back(base[i]["time_s"]["total"].get<double>() / other[i]["time_s"]["total"].get<double>());
+        }
+        std::sort(ratio.begin(), ratio.end());
+        const double median_ratio = ratio.empty() ? 0.0 : ratio[ratio.size() / 2];
+        const double total_ratio =
+            summaries[k].total_s.median > 0 ? summaries[0].total_s.median / summaries[k].total_s.median : 0.0;
+        std::printf(
+            "  %s vs %s: success %d vs %d of %d; total median %.2f vs %.2f s (%.2fx); per-seed speed-up median %.2fx "
+            "over %zu seeds both succeeded\n",
+            strategies[k].c_str(), strategies[0].c_str(), summaries[k].successes, summaries[0].successes, trials,
+            summaries[k].total_s.median, summaries[0].total_s.median, total_ratio, median_ratio, ratio.size());
+        report[k]["speedup_vs_" + strategies[0]] = {
+            {"total_median", total_ratio}, {"per_seed_median", median_ratio}, {"seeds_both_succeeded", ratio.size()}};
       }
     }
-    if (opt.count("--trace-csv")) {
-      trials::TrialOptions traced = options;
-      traced.keep_trace = true;
-      const trials::TrialOutcome first = trials::runTrial(cell, task, traced, seed);
-      std::ofstream csv(opt["--trace-csv"]);
-      if (!csv) throw std::runtime_error("cannot write " + opt["--trace-csv"]);
-      compliance::writeTraceCsv(first.trace, csv);
-    }
-    const auto outcomes = trials::runTrials(cell, task, options, trials, seed, threads);
-    const trials::Summary s = trials::summarize(outcomes);
-    std::printf("%s / %s: %d/%d succeeded (%.1f%%, Wilson 95%% [%.1f, %.1f]%%)\n", task.name.c_str(),
-                opt["--strategy"].c_str(), s.successes, s.trials, 100 * s.success_rate, 100 * s.wilson_low,
-                100 * s.wilson_high);
-    std::printf(
-        "  time (s, median / p90): linear %.2f / %.2f, spiral %.2f / %.2f, impedance %.2f / %.2f, total %.2f / %.2f\n",
-        s.linear_s.median, s.linear_s.p90, s.spiral_s.median, s.spiral_s.p90, s.impedance_s.median, s.impedance_s.p90,
-        s.total_s.median, s.total_s.p90);
-    std::printf("  peak force median %.1f N, max %.1f N; peak torque max %.2f N m; max penetration %.3f mm\n",
-                s.peak_force_median_n, s.peak_force_max_n, s.peak_torque_max_nm, s.max_penetration_m * 1e3);
-    for (const auto& [reason, count] : s.failures) std::printf("  failure %s: %d\n", reason.c_str(), count);
     if (opt.count("--json")) {
       std::ofstream out(opt["--json"]);
       if (!out) throw std::runtime_error("cannot write " + opt["--json"]);
-      out << trials::summaryToJson(task.name, opt["--strategy"], s, outcomes) << "\n";
+      if (strategies.size() == 1)
+        out << report[0].dump(2) << "\n";
+      else
+        out << nlohmann::json{{"task", task.name}, {"strategies", report}}.dump(2) << "\n";
     }
   } catch (const std::exception& e) {
     std::cerr << "twinsert-trials: " << e.what() << "\n";

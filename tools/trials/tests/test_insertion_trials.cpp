@@ -1,7 +1,9 @@
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "twinsert/compliance/parameters.hpp"
 #include "twinsert/trials/insertion_trials.hpp"
 
 namespace twinsert::trials {
@@ -75,6 +77,72 @@ TEST(InsertionTrials, HoleBeyondTheSearchRadiusFailsCleanly) {
   EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
   EXPECT_GT(o.controller.retract_time_s, 0.0);
   EXPECT_GT(o.true_depth_short_m, task.pre_assembly_offset_m - task.insertion_depth_m - 0.002) << "retracted";
+}
+
+}  // namespace
+}  // namespace twinsert::trials
+
+namespace twinsert::trials {
+namespace {
+
+TEST(InsertionTrialsGuided, InsertsTheSquarePegFromAnOffsetOfOneAndAHalfMillimetres) {
+  const InsertionTask task = squarePegTask(cell());
+  TrialOptions options;
+  options.params.strategy = compliance::Strategy::Guided;
+  options.errors.hole_position_sigma_m = 0.0;
+  for (const Eigen::Vector2d& dir : {Eigen::Vector2d(1, 0), Eigen::Vector2d(-0.6, 0.8)}) {
+    options.errors.hole_position_bias_m = 0.0015 * dir;
+    const auto outcomes = runTrials(cell(), task, options, 2, 11, 1);
+    for (const TrialOutcome& o : outcomes) {
+      EXPECT_TRUE(o.success) << "seed " << o.seed << ": " << o.failure << " " << o.controller.message;
+      EXPECT_GT(o.controller.phase_time_s[1], 0.0) << "the hole was searched for";
+      EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
+      EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + 0.0005);
+    }
+  }
+}
+
+TEST(InsertionTrialsGuided, IsFasterThanThePaperOnTheSameSeeds) {
+  const InsertionTask task = squarePegTask(cell());
+  TrialOptions paper, guided;
+  guided.params.strategy = compliance::Strategy::Guided;
+  const Summary a = summarize(runTrials(cell(), task, paper, 4, 1, 2));
+  const Summary b = summarize(runTrials(cell(), task, guided, 4, 1, 2));
+  EXPECT_GE(b.successes, a.successes);
+  EXPECT_LT(b.total_s.median * 1.8, a.total_s.median)
+      << "paper " << a.total_s.median << " s, guided " << b.total_s.median;
+}
+
+TEST(InsertionTrialsGuided, HoleBeyondTheSearchRadiusFailsCleanlyAndRetracts) {
+  const InsertionTask task = squarePegTask(cell());
+  TrialOptions options;
+  options.params.strategy = compliance::Strategy::Guided;
+  options.errors.hole_position_sigma_m = 0.0;
+  options.params.spiral_max_radius_m = 0.003;
+  options.errors.hole_position_bias_m = Eigen::Vector2d(0.0, 0.006);
+  const TrialOutcome o = runTrial(cell(), task, options, 3);
+  EXPECT_FALSE(o.success);
+  EXPECT_EQ(o.failure, "hole_not_found");
+  EXPECT_EQ(o.controller.reason, compliance::AbortReason::HoleNotFound);
+  EXPECT_NE(o.controller.message.find("maximum radius"), std::string::npos) << o.controller.message;
+  EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
+  EXPECT_GT(o.controller.retract_time_s, 0.0);
+  EXPECT_GT(o.true_depth_short_m, task.pre_assembly_offset_m - task.insertion_depth_m - 0.002) << "retracted";
+}
+
+TEST(InsertionTrialsGuided, EveryAssemblyParameterFileLoads) {
+  namespace fs = std::filesystem;
+  int files = 0;
+  for (const auto& entry : fs::directory_iterator(TWINSERT_ASSETS_DIR "/compliance")) {
+    if (entry.path().extension() != ".json") continue;
+    for (const char* strategy : {"paper", "guided"}) {
+      compliance::InsertionParameters p;
+      EXPECT_NO_THROW(compliance::applyInsertionParameterFile(p, entry.path().string(), strategy)) << entry.path();
+      EXPECT_STREQ(compliance::strategyName(p.strategy), strategy);
+    }
+    ++files;
+  }
+  EXPECT_GE(files, 7) << "square_peg and the six assemblies";
 }
 
 }  // namespace

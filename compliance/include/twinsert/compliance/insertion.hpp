@@ -17,8 +17,12 @@
 namespace twinsert::compliance {
 
 enum class Strategy {
-  Paper,  // linear search, spiral at a fixed angular step, impedance
+  Paper,   // linear search, spiral at a fixed angular step, impedance
+  Guided,  // fast guarded approach, wrench-guided spiral at a constant path speed, fast seating
 };
+
+// "paper", "guided".
+const char* strategyName(Strategy s);
 
 struct InsertionParameters {
   Strategy strategy = Strategy::Paper;
@@ -69,6 +73,36 @@ struct InsertionParameters {
   double spiral_timeout_s = 30.0;
   double impedance_timeout_s = 10.0;
   double retract_speed_mps = 0.02;
+
+  // Strategy::Guided only (the paper's strategy ignores these). See docs/compliance.md.
+  // Approach: fast until approach_slowdown_m before the nominal surface, then approach_speed_mps.
+  double fast_approach_speed_mps = 0.04;
+  double approach_slowdown_m = 0.0015;
+  // Search: a spiral of pitch guided_pitch_m followed at a constant path speed (the paper's fixed
+  // angular step makes the path speed grow with the radius: 27 mm/s at 3 mm). The reference slows
+  // to a fifth while the lateral contact force is above guided_stall_force_n and above
+  // guided_edge_ratio × the axial force — more than friction can give, so the part has caught the
+  // hole's edge and the wall pushes it towards the hole — and the lateral admittance follows the
+  // part of the force beyond that friction bound.
+  double guided_pitch_m = 0.0005;
+  double guided_search_speed_mps = 0.012;
+  double guided_stall_force_n = 3.0;
+  double guided_edge_ratio = 0.9;  // lateral / axial force beyond which the contact is an edge (≥ μ)
+  double guided_lateral_admittance_mps_per_n = 0.002;
+  // Insertion: the paper's impedance law (its gains) plus a feed-forward along v that brings the
+  // speed up to guided_insert_speed_mps while the part slides freely (axial resistance below
+  // impedance_dead_band_n) and is short of guided_slow_zone_m before the nominal full depth (an
+  // obstacle on the way takes back the servo lag once); the lateral
+  // force beyond guided_lateral_dead_band_n is complied with (a light band keeps the part off the
+  // walls); seated after guided_seat_time_s without progress.
+  double guided_insert_speed_mps = 0.03;
+  double guided_slow_zone_m = 0.002;
+  double guided_lateral_dead_band_n = 0.5;
+  double guided_seat_time_s = 0.1;
+  // A find that stalls for guided_resume_time_s more than seat_tolerance_m short of the nominal
+  // depth was false (the part dipped into a chamfer and stopped on the edge): the search resumes
+  // where it left off (at most 5 times).
+  double guided_resume_time_s = 0.3;
 };
 
 // What the plan says about the insertion, in the world frame. No ground truth: these are the
@@ -150,6 +184,11 @@ class InsertionController {
   void abort(AbortReason reason, const std::string& message, double t);
   core::ArmCommand commandTo(const Eigen::Vector3d& p_world, const core::ArmState& state);
   double travel(const Eigen::Vector3d& p) const { return (p - p_start_).dot(v_); }
+  void stepLinear(const core::ArmState& s, double t, double depth, double axial_force);
+  void stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  void stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  void stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  bool guided() const { return params_.strategy == Strategy::Guided; }
 
   core::ArmKinematics kinematics_;
   Eigen::Matrix3d R_tcp_sensor_;
@@ -168,7 +207,13 @@ class InsertionController {
   std::unique_ptr<SpiralPath> spiral_;
   long spiral_index_ = 0;
   double spiral_clock_ = 0.0;
-  double spiral_axial_ = 0.0;                                 // admittance-held axial offset during the spiral
+  double spiral_axial_ = 0.0;  // admittance-held axial offset during the spiral
+  // Guided search: the spiral's angle and radius, advanced at a constant path speed.
+  double guided_theta_ = 0.0, guided_radius_ = 0.0;
+  double guided_feed_ = 0.0;  // guided insertion: feed-forward travel along v since the phase began
+  bool guided_feed_backed_off_ = false;
+  int guided_resumes_ = 0;  // returns from the insertion to the search (false finds)
+  Eigen::Vector3d guided_centre_ = Eigen::Vector3d::Zero(), guided_u_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d spiral_lateral_ = Eigen::Vector3d::Zero();  // admittance offset in the plane
   double seat_depth_ = 0.0, seat_since_ = 0.0;
   ImpedanceFilter impedance_;

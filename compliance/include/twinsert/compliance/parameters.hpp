@@ -20,11 +20,41 @@ struct NumericParameterInfo {
 const std::vector<NumericParameterInfo>& numericInsertionParameters();
 // The numeric parameter called `name`, or nullptr.
 const NumericParameterInfo* findNumericInsertionParameter(const std::string& name);
-// All names, numeric ones then "impedance_law".
+// The parameters that take one of a few names: "strategy" (paper, guided) and "impedance_law"
+// (paper, spring_to_start).
+struct ChoiceParameterInfo {
+  const char* name;
+  std::vector<std::string> choices;
+};
+const std::vector<ChoiceParameterInfo>& choiceInsertionParameters();
+const ChoiceParameterInfo* findChoiceInsertionParameter(const std::string& name);
+// The current value of a choice parameter as its name. Throws std::invalid_argument for others.
+std::string choiceInsertionParameter(const InsertionParameters& params, const std::string& name);
+
+// "paper", "guided"; parseStrategy throws std::invalid_argument naming the known ones.
+std::vector<std::string> strategyNames();
+Strategy parseStrategy(const std::string& name);
+
+// All names, numeric ones then the choice ones.
 std::vector<std::string> insertionParameterNames();
 
-// Sets one parameter from text: a number in range, or for impedance_law "paper" /
-// "spring_to_start". Throws std::invalid_argument naming the parameter and why.
+// Sets one parameter from text: a number in range, or one of a choice parameter's names.
+// Throws std::invalid_argument naming the parameter and why.
 void setInsertionParameter(InsertionParameters& params, const std::string& name, const std::string& value);
+
+// Per-assembly parameter files (assets/compliance/<assembly>.json):
+//   {"format": "twinsert-compliance-1", "assembly": NAME, "description": TEXT,
+//    "parameters": {NAME: VALUE, ...},                    // every strategy
+//    "strategies": {"paper": {NAME: VALUE, ...}, ...}}    // only for that strategy
+// VALUE is a number for numeric parameters, a string for choice ones. "parameters" is applied
+// first; then the section of `strategy` (or, when empty, of the strategy the file's "parameters"
+// or `params` already selects). Every key and value is checked against the table; errors throw
+// std::invalid_argument naming the file, the key and the reason.
+void applyInsertionParameterText(InsertionParameters& params, const std::string& json_text, const std::string& source,
+                                 const std::string& strategy = "");
+void applyInsertionParameterFile(InsertionParameters& params, const std::string& path,
+                                 const std::string& strategy = "");
+// The file for `assembly` under `dir` (dir/<assembly>.json), or "" when there is none.
+std::string insertionParameterFileFor(const std::string& dir, const std::string& assembly);
 
 }  // namespace twinsert::compliance
