@@ -437,9 +437,12 @@ void Server::Impl::registerMethods() {
                               "scene.reset is not supported on the " + backend->kind() + " backend (twin only)");
         Json params = r.params;
         loop->runOnLoop(
-            [params](Backend& b) -> Json {
+            [this, params](Backend& b) -> Json {
               // Nothing may move the scene under a running job; checked here, on the loop thread.
-              (void)b;
+              if (loop->jobActive())
+                throw ProtocolError(ErrorCode::Busy,
+                                    "a job is running: scene.reset would pull the scene from under it (cancel it "
+                                    "or wait for it)");
               return b.reset(ParamReader(params));
             },
             [s, r](Json result, std::exception_ptr error) {

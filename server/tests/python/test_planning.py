@@ -2,6 +2,7 @@
 errors a client gets for bad or infeasible requests. Execution of a whole job is in
 ../python_assembly (it takes minutes on the twin)."""
 
+import time
 import unittest
 
 from twinsert import TwinsertError
@@ -47,6 +48,31 @@ class Planning(unittest.TestCase):
             self.assertEqual(key(again["plan"]), key(plan))
             self.assertAlmostEqual(again["plan"]["estimated_duration_s"], plan["estimated_duration_s"], places=4)
             self.assertNotEqual(again["plan_id"], p["plan_id"])
+
+    def test_running_plan_blocks_reset_and_cancels_cleanly(self):
+        with self.server.client() as c:
+            c.call("scene.reset", seed=4, scenario="table", assembly="manifold")
+            p = c.plan("manifold", options={"seed": 4}, include_steps=False)
+            job = c.execute(p["plan_id"])
+            for _ in range(200):  # until it runs
+                if c.status(job)["state"] == "running":
+                    break
+                time.sleep(0.01)
+            with self.assertRaises(TwinsertError) as e:
+                c.call("scene.reset", seed=1, scenario="empty")
+            self.assertEqual(e.exception.kind, "busy")
+            self.assertEqual(len(c.state()["parts"]), 2, "the scene must be untouched")
+            c.cancel(job)
+            rec = c.wait(job, 60)
+            self.assertEqual(rec["state"], "cancelled", rec)
+            self.assertEqual(rec["result"]["reason"], "stop_requested")
+            # Stopped: the arms stand still afterwards (after braking).
+            time.sleep(0.3)
+            q0 = c.state()["arms"]
+            time.sleep(0.2)
+            q1 = c.state()["arms"]
+            for arm in ("left", "right"):
+                self.assertEqual(q0[arm]["q"], q1[arm]["q"])
 
     def test_errors_name_what_is_wrong(self):
         with self.server.client() as c:
