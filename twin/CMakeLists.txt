@@ -2,6 +2,7 @@
 add_library(twinsert_twin
   src/twin_cell.cpp
   src/bullet_shapes.cpp
+  src/convex_pair_algorithm.cpp
   src/ft_sensor_model.cpp
   src/servo_model.cpp
   src/test_parts.cpp

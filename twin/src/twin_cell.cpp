@@ -1,5 +1,6 @@
 #include "twinsert/twin/twin_cell.hpp"
 
+#include <BulletCollision/NarrowPhaseCollision/btGjkEpaPenetrationDepthSolver.h>
 #include <btBulletDynamicsCommon.h>
 
 #include <Eigen/Eigenvalues>
@@ -11,6 +12,7 @@
 #include <thread>
 
 #include "bullet_shapes.hpp"
+#include "convex_pair_algorithm.hpp"
 
 namespace twinsert::twin {
 
@@ -130,6 +132,8 @@ struct TwinCell::Impl {
   };
 
   std::unique_ptr<btDefaultCollisionConfiguration> collision_config;
+  btGjkEpaPenetrationDepthSolver pd_solver;  // as the default configuration's
+  std::unique_ptr<detail::SeparatingAxisHullCreateFunc> hull_pair_create;
   std::unique_ptr<btCollisionDispatcher> dispatcher;
   std::unique_ptr<btDbvtBroadphase> broadphase;
   std::unique_ptr<btSequentialImpulseConstraintSolver> solver;
@@ -236,6 +240,10 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
 
   w.collision_config = std::make_unique<btDefaultCollisionConfiguration>();
   w.dispatcher = std::make_unique<CappedDispatcher>(w.collision_config.get(), config_.contact_breaking_threshold_m);
+  // Hull against hull (every piece of every part) through GJK behind a per-pair separating-axis
+  // cull (convex_pair_algorithm.cpp): the same contacts, most far pairs of a peg in its hole skipped.
+  w.hull_pair_create = std::make_unique<detail::SeparatingAxisHullCreateFunc>(&w.pd_solver);
+  detail::registerHullPairAlgorithm(*w.dispatcher, *w.hull_pair_create);
   w.broadphase = std::make_unique<btDbvtBroadphase>();
   w.solver = std::make_unique<btSequentialImpulseConstraintSolver>();
   w.world = std::make_unique<btDiscreteDynamicsWorld>(w.dispatcher.get(), w.broadphase.get(), w.solver.get(),

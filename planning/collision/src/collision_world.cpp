@@ -124,20 +124,25 @@ std::shared_ptr<const ConvexPiece> makeHullPiece(const std::vector<Eigen::Vector
   }
   // Bullet adds a hull's margin outside it: shrink the hull by the margin first so that the shape
   // Bullet sees is the given one (with edges rounded by the margin).
+  //
+  // The margin is set before any point goes in: btConvexHullShape caches its local AABB (margin
+  // included) when points are added, and setMargin() afterwards leaves that cache at Bullet's
+  // default 4 cm margin. This world bounds pieces with its own boxes and never asks Bullet for an
+  // AABB, so the stale cache cost nothing here, but a shape handed to Bullet's broadphase (as the
+  // twin does) would carry it.
   std::vector<btVector3> shrunk;
-  std::unique_ptr<btConvexHullShape> shape;
+  auto shape = std::make_unique<btConvexHullShape>();
+  shape->setMargin(margin);
   if (shrinkHull(points, margin, shrunk)) {
-    shape = std::make_unique<btConvexHullShape>(&shrunk[0].x(), static_cast<int>(shrunk.size()), sizeof(btVector3));
+    for (const btVector3& p : shrunk) shape->addPoint(p, false);
   } else {
     // Thin or flat pieces keep their points; the margin then thickens them slightly, which errs
     // on the side of reporting a collision.
-    shape = std::make_unique<btConvexHullShape>();
     for (const auto& p : points) shape->addPoint(btVector3(p.x(), p.y(), p.z()), false);
-    shape->recalcLocalAabb();
     lo.array() -= margin;
     hi.array() += margin;
   }
-  shape->setMargin(margin);
+  shape->recalcLocalAabb();
   piece->margin = shape->getMargin();
   piece->shape = std::move(shape);
   piece->box_center = 0.5 * (lo + hi);

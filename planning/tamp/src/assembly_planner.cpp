@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iterator>
 #include <map>
 #include <numbers>
 #include <queue>
@@ -34,6 +35,8 @@ constexpr const char* kGripperLinks[] = {"gripper_base_link", "left_finger_link"
 // Estimated times of gripper actions (2F-85 at 0.1 m/s over the approach clearance, plus settling).
 constexpr double kCloseTime = 0.5;
 constexpr double kOpenTime = 0.4;
+// Extra stable placements per graph build on which a goal grasp is usable (see solvePart).
+constexpr int kGoalPlacements = 3;
 
 double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
@@ -114,6 +117,43 @@ std::vector<Grasp> axialGrasps(const core::PartModel& part, const GripperModel& 
       out.push_back(g);
     }
   }
+  // Small connectors: the nose grasps, from the far end (the hand comes against the insertion
+  // direction and holds the nose in front of the mating face, fingertips 1–8 mm short of the
+  // body). They never serve the goal (the socket is there) but leave the body free for the axial
+  // grasp of the other hand: on a 12–16 mm plug two hands across each other collide, two hands
+  // head-on along its axis do not.
+  Eigen::Vector3d flo = Eigen::Vector3d::Constant(1e9), fhi = -flo;
+  for (const Eigen::Vector3d& p : part.mesh.vertices) {
+    if (ez.dot(p) < face + 1e-9) continue;
+    const Eigen::Vector3d c(ex.dot(p), ey.dot(p), ez.dot(p));
+    flo = flo.cwiseMin(c);
+    fhi = fhi.cwiseMax(c);
+  }
+  const double body_extent = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  const double nose = fhi.z() - face;
+  if (!(fhi.x() >= flo.x()) || body_extent > 0.02 || nose < 0.008) return out;
+  const bool fx_narrower = (fhi.x() - flo.x()) < (fhi.y() - flo.y());
+  for (const bool across_x : {fx_narrower, !fx_narrower}) {
+    const Eigen::Vector3d closing = across_x ? ex : ey;
+    const double width = across_x ? fhi.x() - flo.x() : fhi.y() - flo.y();
+    if (width > gripper.maxJawWidth() - 0.004) continue;
+    for (const double setback : {0.001, 0.004, 0.008}) {
+      if (nose - setback < 0.006) break;
+      Grasp g;
+      g.jaw_width = width;
+      g.approach_width = std::min(g.jaw_width + 0.02, gripper.maxJawWidth());
+      Pose T = Pose::Identity();
+      T.linear().col(0) = closing.cross(-ez);
+      T.linear().col(1) = closing;
+      T.linear().col(2) = -ez;
+      const Eigen::Vector2d centre = 0.5 * (flo.head<2>() + fhi.head<2>());
+      T.translation() = ex * centre.x() + ey * centre.y() + ez * (face + setback + gripper.pad().z_max);
+      if (handCollidesWithPart(part.mesh, gripper, T, g.jaw_width + 0.0006)) continue;
+      g.T_part_tcp = T;
+      g.score = 1.0 - 0.01 * static_cast<double>(out.size());
+      out.push_back(g);
+    }
+  }
   return out;
 }
 
@@ -140,6 +180,15 @@ std::vector<int> diverseGrasps(const std::vector<Grasp>& grasps, const std::vect
   return taken;
 }
 
+// The placements the graph uses: the most stable ones on which some grasp is usable (a flat part
+// lying on its widest face may leave the fingers no room above the table).
+std::vector<int> usefulPlacements(const std::vector<StablePlacement>& placements, int count) {
+  std::vector<int> out;
+  for (int p = 0; p < static_cast<int>(placements.size()) && static_cast<int>(out.size()) < count; ++p)
+    if (!placements[static_cast<size_t>(p)].usable_grasps.empty()) out.push_back(p);
+  return out;
+}
+
 // The graph's grasps: a diverse set over all grasps, plus diverse sets of those usable on the
 // table at the initial pose and in each placement used, so table poses are never left without.
 std::vector<int> graphGrasps(const std::vector<Grasp>& grasps, const std::vector<StablePlacement>& placements,
@@ -153,7 +202,7 @@ std::vector<int> graphGrasps(const std::vector<Grasp>& grasps, const std::vector
   std::sort(ui.begin(), ui.end());  // best score first: grasps are ordered by score
   add(diverseGrasps(grasps, ui, std::max(4, count / 2)));
   add(diverseGrasps(grasps, reach_goal, std::max(4, count / 2)));
-  for (int p = 0; p < std::min<int>(max_placements, static_cast<int>(placements.size())); ++p) {
+  for (int p : usefulPlacements(placements, max_placements)) {
     std::vector<int> u = placements[static_cast<size_t>(p)].usable_grasps;
     std::sort(u.begin(), u.end());
     add(diverseGrasps(grasps, u, std::max(4, count / 4)));
@@ -226,6 +275,7 @@ struct PartPlanOutcome {
   Node goal;  // the goal node reached
   int handovers = 0, placements = 0;
   double best_handover_angle = -1.0;
+  bool initial_blocked = false;  // no arm of the problem takes the part at its initial pose
 };
 
 }  // namespace
@@ -584,41 +634,49 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(++handover_count), -1});
       }
     }
-    {
-      const int nplace = std::min<int>(opt_.max_placements, static_cast<int>(D.placements.size()));
+    int placement_count = 0;
+    // `positions` table poses of stable placement pl, each at a random position and yaw; on the
+    // given arm's side of the table (-1: the part's only arm, or either side).
+    auto addPlacementPoses = [&](int pl, int positions, int arm_side) {
       std::uniform_real_distribution<double> ux(0.22, 0.40), uy(0.06, 0.28), uyaw(-kPi, kPi);
-      int k = 0;
-      for (int pl = 0; pl < nplace; ++pl) {
-        for (int i = 0; i < opt_.placement_positions; ++i) {
-          for (int attempt = 0; attempt < 20; ++attempt) {
-            const double side = (P.arms.size() == 1 ? (P.arms[0] == 0 ? 1.0 : -1.0) : (rng() & 1 ? 1.0 : -1.0));
-            const Eigen::Vector3d p(ux(rng), side * uy(rng), table_z);
-            if (P.mating && (Eigen::Vector2d(p.x(), p.y()) - P.T_world_other_part.translation().head<2>()).norm() <
-                                D.radius + P.other_radius + 0.03)
-              continue;
-            Pose T_world_table = Pose::Identity();
-            T_world_table.translation() = p;
-            T_world_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-            // 0.5 mm above the top: the part is set down, not pushed into the table.
-            Pose T = translated(T_world_table * D.placements[static_cast<size_t>(pl)].T_table_part,
-                                Eigen::Vector3d(0, 0, 0.0005));
-            G.poses.push_back({PoseKind::Placement, T, "placement " + std::to_string(++k), pl});
-            break;
-          }
+      int added = 0;
+      for (int i = 0; i < positions; ++i) {
+        for (int attempt = 0; attempt < 20; ++attempt) {
+          const int arm = arm_side >= 0 ? arm_side : (P.arms.size() == 1 ? P.arms[0] : -1);
+          const double side = arm >= 0 ? (arm == 0 ? 1.0 : -1.0) : (rng() & 1 ? 1.0 : -1.0);
+          const Eigen::Vector3d p(ux(rng), side * uy(rng), table_z);
+          if (P.mating && (Eigen::Vector2d(p.x(), p.y()) - P.T_world_other_part.translation().head<2>()).norm() <
+                              D.radius + P.other_radius + 0.03)
+            continue;
+          Pose T_world_table = Pose::Identity();
+          T_world_table.translation() = p;
+          T_world_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+          // 0.5 mm above the top: the part is set down, not pushed into the table.
+          Pose T = translated(T_world_table * D.placements[static_cast<size_t>(pl)].T_table_part,
+                              Eigen::Vector3d(0, 0, 0.0005));
+          G.poses.push_back({PoseKind::Placement, T, "placement " + std::to_string(++placement_count), pl});
+          ++added;
+          break;
         }
       }
-    }
+      return added;
+    };
+    for (int pl : usefulPlacements(D.placements, opt_.max_placements))
+      addPlacementPoses(pl, opt_.placement_positions, -1);
     G.poses.push_back({PoseKind::Goal, P.T_world_goal, "goal", -1});
     const int goal_pose = static_cast<int>(G.poses.size()) - 1;
 
-    // ---- Nodes: IK-feasible, collision-free grasps at each pose.
+    // ---- Nodes: IK-feasible, collision-free grasps at each pose (the graph's grasps, plus those
+    // that link the placements added below).
+    std::vector<int> graph_grasps = D.graph_grasps;
     setOtherPart();
     restArms();
     std::array<int, 4> initial_counts{0, 0, 0, 0};  // tried, unreachable, in collision, table
     std::array<int, 4> goal_counts{0, 0, 0, 0};
     std::optional<std::string> ghost;
-    auto buildNodes = [&](int first_pose) {
-      for (int pi = first_pose; pi < static_cast<int>(G.poses.size()) && timeLeft(); ++pi) {
+    auto buildNodes = [&](int first_pose, int end_pose = -1) {
+      if (end_pose < 0) end_pose = static_cast<int>(G.poses.size());
+      for (int pi = first_pose; pi < end_pose && timeLeft(); ++pi) {
         const PartPose& pp = G.poses[static_cast<size_t>(pi)];
         std::vector<int> usable;
         if (pp.onTable()) {
@@ -635,7 +693,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
           world_.allowCollision(*ghost, part);
         }
         const std::vector<int>& arms = pp.kind == PoseKind::Goal ? P.goal_arms : P.arms;
-        for (int gi : D.graph_grasps) {
+        for (int gi : graph_grasps) {
           const Grasp& g = D.grasps[static_cast<size_t>(gi)];
           if (pp.onTable() && !std::binary_search(usable.begin(), usable.end(), gi)) {
             if (pp.kind == PoseKind::Initial) ++initial_counts[3];
@@ -757,7 +815,105 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       partFree(P.T_world_initial);
       restArms();
     };
-    buildNodes(0);
+    // The initial pose first: when no arm can take the part there, nothing else matters (and it
+    // does not change with resampling or with the goal), so the job fails at once.
+    buildNodes(0, 1);
+    if (G.nodes.empty()) {
+      std::ostringstream s;
+      s << "no IK-feasible collision-free grasp of " << part << " at its initial pose (" << graph_grasps.size()
+        << " grasps: " << initial_counts[3] << " blocked by the table; of " << initial_counts[0]
+        << " arm-grasp pairs left, " << initial_counts[1] << " unreachable, " << initial_counts[2] << " in collision)";
+      out.failure_reason = s.str();
+      out.initial_blocked = true;
+      return out;
+    }
+    buildNodes(1);
+    // Placements that lead to the goal. A grasp carries the part from one table pose to another
+    // when it is usable on both, so stable placements form a graph of their own (two are linked
+    // when they share a usable grasp). A breadth-first search from the grasps taken at the initial
+    // pose to the placements on which a goal grasp is usable gives the shortest chains of
+    // placements; each is added at fresh table positions (the last on the goal arm's side) with
+    // the grasps that link it. Without them a part whose goal grasps are all axial (small
+    // connectors, when no handover fits) often has no way to its goal: the most stable placements
+    // leave it lying on its side, and few grasps work on it there.
+    if (!G.nodes.empty() && !D.placements.empty()) {
+      std::set<int> initial_grasps;
+      std::map<int, int> goal_grasps;  // grasp -> an arm that ends the job with it
+      for (const Node& n : G.nodes) {
+        if (n.pose == 0) initial_grasps.insert(n.grasp);
+        if (n.pose == goal_pose) goal_grasps.emplace(n.grasp, n.arm);
+      }
+      const int np = static_cast<int>(D.placements.size());
+      std::vector<std::vector<int>> U(static_cast<size_t>(np));
+      for (int t = 0; t < np; ++t) {
+        U[static_cast<size_t>(t)] = D.placements[static_cast<size_t>(t)].usable_grasps;
+        std::sort(U[static_cast<size_t>(t)].begin(), U[static_cast<size_t>(t)].end());
+      }
+      auto shared = [](const std::vector<int>& a, const std::vector<int>& b) {
+        std::vector<int> common;
+        std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(common));
+        return common;
+      };
+      std::vector<int> depth(static_cast<size_t>(np), -1), parent(static_cast<size_t>(np), -1);
+      std::vector<int> queue;
+      for (int t = 0; t < np; ++t) {
+        for (int g : U[static_cast<size_t>(t)]) {
+          if (initial_grasps.count(g)) {
+            depth[static_cast<size_t>(t)] = 1;
+            queue.push_back(t);
+            break;
+          }
+        }
+      }
+      for (size_t qi = 0; qi < queue.size(); ++qi) {
+        const int t = queue[qi];
+        for (int t2 = 0; t2 < np; ++t2) {
+          if (depth[static_cast<size_t>(t2)] >= 0 ||
+              shared(U[static_cast<size_t>(t)], U[static_cast<size_t>(t2)]).empty())
+            continue;
+          depth[static_cast<size_t>(t2)] = depth[static_cast<size_t>(t)] + 1;
+          parent[static_cast<size_t>(t2)] = t;
+          queue.push_back(t2);
+        }
+      }
+      std::vector<std::pair<int, int>> targets;  // (goal arm, placement), in BFS order: shortest first
+      for (int t : queue) {
+        for (int g : U[static_cast<size_t>(t)]) {
+          if (auto it = goal_grasps.find(g); it != goal_grasps.end()) {
+            targets.push_back({it->second, t});
+            break;
+          }
+        }
+      }
+      const int first_new = static_cast<int>(G.poses.size());
+      std::set<int> added;
+      for (const auto& [arm, target] : targets) {
+        if (static_cast<int>(added.size()) >= kGoalPlacements) break;
+        for (int t = target; t >= 0; t = parent[static_cast<size_t>(t)]) {
+          if (added.count(t) || static_cast<int>(added.size()) >= kGoalPlacements) break;
+          added.insert(t);
+          addPlacementPoses(t, opt_.placement_positions, t == target ? arm : -1);
+          // The grasps that carry the part here from the previous placement of the chain (best
+          // first), diverse; those from the initial pose are in the graph already.
+          const int p = parent[static_cast<size_t>(t)];
+          if (p >= 0) {
+            const std::vector<int> link =
+                diverseGrasps(D.grasps, shared(U[static_cast<size_t>(p)], U[static_cast<size_t>(t)]), 6);
+            graph_grasps.insert(graph_grasps.end(), link.begin(), link.end());
+          }
+        }
+      }
+      std::sort(graph_grasps.begin(), graph_grasps.end());
+      graph_grasps.erase(std::unique(graph_grasps.begin(), graph_grasps.end()), graph_grasps.end());
+      if (std::getenv("TWINSERT_PLAN_DEBUG")) {
+        std::fprintf(stderr,
+                     "[plan] %s build %d: %zu initial grasps, %zu goal grasps, %zu placements reached, targets:",
+                     part.c_str(), build, initial_grasps.size(), goal_grasps.size(), queue.size());
+        for (const auto& [arm, t] : targets) std::fprintf(stderr, " %d(depth %d)", t, depth[static_cast<size_t>(t)]);
+        std::fprintf(stderr, "\n");
+      }
+      if (static_cast<int>(G.poses.size()) > first_new) buildNodes(first_new);
+    }
     // Handover poses made for a pair of grasps: one the giving hand can take at the initial pose,
     // one the goal hand ends with (closing axes perpendicular when that is required), the part
     // turned so that each hand comes in from its own side (approach axes along the line between
@@ -781,7 +937,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         std::vector<int> pool;
         for (const auto& [g, a] : givers)
           if (a == giver) pool.push_back(g);
-        if (pool.empty() || (rng() % 3) == 0) pool = D.graph_grasps;
+        if (pool.empty() || (rng() % 3) == 0) pool = graph_grasps;
         gi = pool[rng() % pool.size()];
         const Pose& Ti = D.grasps[static_cast<size_t>(gi)].T_part_tcp;
         const Pose& Tj = D.grasps[static_cast<size_t>(gj)].T_part_tcp;
@@ -830,7 +986,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
     }
     if (G.nodes_at_pose[0].empty()) {
       std::ostringstream s;
-      s << "no IK-feasible collision-free grasp of " << part << " at its initial pose (" << D.graph_grasps.size()
+      s << "no IK-feasible collision-free grasp of " << part << " at its initial pose (" << graph_grasps.size()
         << " grasps: " << initial_counts[3] << " blocked by the table; of " << initial_counts[0]
         << " arm-grasp pairs left, " << initial_counts[1] << " unreachable, " << initial_counts[2] << " in collision)";
       out.failure_reason = s.str();
@@ -1261,6 +1417,7 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
   std::string failures;
   PlanningStats stats;
   std::uint64_t attempt_index = 0;
+  std::array<bool, kArmCount> assembly_blocked{false, false};  // the assembly part is out of this arm's reach
   for (const auto& [mating_arm, turn, perpendicular] : attempts) {
     const std::uint64_t salt = attempt_index++;
     const Pose T_goal = request.T_world_assembly_goal.value_or(defaultAssemblyGoal(kArmNames[mating_arm], turn));
@@ -1297,10 +1454,16 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
     M.T_world_assembled = T_assembled;
     M.T_world_other_part = request.T_world_assembly_initial;
     M.other_radius = I.assembly_part.radius;
+    if (assembly_blocked[static_cast<size_t>(assembly_arm)]) continue;  // reason given once already
     PartPlanOutcome mo = jp.solvePart(M);
     if (!mo.success) {
-      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + mo.failure_reason;
       result.stats = stats;
+      if (mo.initial_blocked) {
+        // Both arms were tried at a pose no attempt changes: stop here with that reason.
+        failures = mo.failure_reason;
+        break;
+      }
+      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + mo.failure_reason;
       if (!jp.timeLeft()) break;
       continue;
     }
@@ -1328,6 +1491,14 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
     A.other_goal = &mo.goal;
     PartPlanOutcome ao = jp.solvePart(A);
     if (!ao.success) {
+      if (ao.initial_blocked) {
+        assembly_blocked[static_cast<size_t>(assembly_arm)] = true;
+        if (assembly_blocked[0] && assembly_blocked[1]) {
+          failures = ao.failure_reason + " (with either arm)";
+          result.stats = stats;
+          break;
+        }
+      }
       failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + ao.failure_reason;
       result.stats = stats;
       if (!jp.timeLeft()) break;

@@ -21,6 +21,7 @@
 #include <cmath>
 #include <functional>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <sstream>
@@ -56,6 +57,27 @@ const AssemblyPlanner& planner() {
   static const AssemblyPlanner p(cell(), manifold());
   return p;
 }
+// The other assemblies, loaded on first use.
+const AssemblyPlanner& plannerFor(const std::string& assembly) {
+  if (assembly == "manifold") return planner();
+  static std::map<std::string, std::unique_ptr<core::AssemblyModel>> models;
+  static std::map<std::string, std::unique_ptr<AssemblyPlanner>> planners;
+  auto it = planners.find(assembly);
+  if (it == planners.end()) {
+    models[assembly] = std::make_unique<core::AssemblyModel>(
+        core::loadAssembly(std::string(TWINSERT_ASSETS_DIR "/parts/") + assembly));
+    it = planners.emplace(assembly, std::make_unique<AssemblyPlanner>(cell(), *models[assembly])).first;
+  }
+  return *it->second;
+}
+
+AssemblyPlanRequest requestFor(const AssemblyPlanner& p, std::uint64_t seed) {
+  const TablePoses poses = sampleTablePoses(p, cell(), seed);
+  AssemblyPlanRequest req;
+  req.T_world_mating_initial = poses.T_world_mating;
+  req.T_world_assembly_initial = poses.T_world_assembly;
+  return req;
+}
 
 AssemblyPlanRequest requestFor(std::uint64_t seed) {
   const TablePoses poses = sampleTablePoses(planner(), cell(), seed);
@@ -81,10 +103,9 @@ struct ReplayReport {
   int motions_checked = 0;
 };
 
-ReplayReport replay(const Plan& plan, const AssemblyPlanRequest& req) {
+ReplayReport replay(const Plan& plan, const AssemblyPlanRequest& req, const core::AssemblyModel& A = manifold()) {
   ReplayReport rep;
   const core::CellDescription& c = cell();
-  const core::AssemblyModel& A = manifold();
   const GripperModel gripper = GripperModel::fromRobotModel(*c.arm("left").model);
   CollisionWorld world(c);
   world.addPart(A.mating.name, A.mating.compound, req.T_world_mating_initial);
@@ -261,33 +282,47 @@ std::string joined(const std::vector<std::string>& v) {
   return s;
 }
 
-// The paper's scenario on seeded random stable poses, each plan replayed and checked.
-TEST(AssemblyPlanner, ManifoldFromRandomTablePosesPlansValidPerpendicularHandover) {
-  for (std::uint64_t seed : {1u, 2u, 3u}) {
-    SCOPED_TRACE("seed " + std::to_string(seed));
-    const AssemblyPlanRequest req = requestFor(seed);
-    AssemblyPlannerOptions opt;
-    opt.seed = seed;
-    const AssemblyPlanResult r = planner().plan(req, opt);
-    ASSERT_TRUE(r.success) << r.failure_reason;
+// Plans the job of `assembly` from the seeded table poses and checks the plan independently:
+// replayed in a fresh world, the assembly part moved by its arm only, the mating part ending at
+// the pre-assembly pose with its last grasp, and (when the plan claims one, or `require_perpendicular`)
+// a perpendicular handover, as reported and as replayed.
+void expectValidPlan(const std::string& assembly, std::uint64_t seed, bool require_perpendicular) {
+  SCOPED_TRACE(assembly + " seed " + std::to_string(seed));
+  const AssemblyPlanner& P = plannerFor(assembly);
+  const core::AssemblyModel& A = P.assembly();
+  const AssemblyPlanRequest req = requestFor(P, seed);
+  AssemblyPlannerOptions opt;
+  opt.seed = seed;
+  const AssemblyPlanResult r = P.plan(req, opt);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+  {
     const Plan& plan = r.plan;
-    EXPECT_EQ(plan.mating_part, manifold().mating.name);
-    EXPECT_EQ(plan.assembly_part, manifold().assembly.name);
+    EXPECT_EQ(plan.mating_part, A.mating.name);
+    EXPECT_EQ(plan.assembly_part, A.assembly.name);
     EXPECT_NE(plan.mating_arm, plan.assembly_arm);
     ASSERT_FALSE(plan.steps.empty());
     EXPECT_EQ(plan.steps.back().kind, StepKind::Insertion);
 
-    const ReplayReport rep = replay(plan, req);
+    const ReplayReport rep = replay(plan, req, A);
     EXPECT_TRUE(rep.problems.empty()) << joined(rep.problems);
     EXPECT_GT(rep.motions_checked, 5);
 
     // Perpendicular handover of the mating part, as reported and as replayed.
-    EXPECT_TRUE(plan.perpendicular_handover);
-    EXPECT_GE(plan.best_handover_angle_rad, 75.0 * kPi / 180.0);
-    EXPECT_GE(plan.handovers, 1);
-    ASSERT_FALSE(rep.mating_handover_angles.empty());
-    EXPECT_GE(*std::max_element(rep.mating_handover_angles.begin(), rep.mating_handover_angles.end()),
-              75.0 * kPi / 180.0);
+    if (require_perpendicular) {
+      EXPECT_TRUE(plan.perpendicular_handover);
+    }
+    if (plan.perpendicular_handover) {
+      EXPECT_GE(plan.best_handover_angle_rad, 75.0 * kPi / 180.0);
+      EXPECT_GE(plan.handovers, 1);
+      EXPECT_TRUE(plan.warnings.empty());
+      EXPECT_FALSE(rep.mating_handover_angles.empty());
+      if (!rep.mating_handover_angles.empty()) {
+        EXPECT_GE(*std::max_element(rep.mating_handover_angles.begin(), rep.mating_handover_angles.end()),
+                  75.0 * kPi / 180.0);
+      }
+    } else {
+      EXPECT_FALSE(plan.warnings.empty());  // the relaxed constraint is reported
+    }
     // The assembly part: only its arm moves it (pick-and-place regrasp only, no handover).
     EXPECT_FALSE(rep.assembly_part_changed_hands);
     for (const PlanStep& s : plan.steps) {
@@ -310,13 +345,30 @@ TEST(AssemblyPlanner, ManifoldFromRandomTablePosesPlansValidPerpendicularHandove
     EXPECT_LT(poseError(rep.final_mating_tcp, plan.T_world_mating_preassembly * last->T_part_tcp), 1e-6);
     EXPECT_LT(poseError(rep.final_mating_part, plan.T_world_mating_preassembly), 1e-6);
     // The pre-assembly pose is the assembled pose backed off along the insertion direction.
-    const Pose T_assembled = plan.T_world_assembly_goal * manifold().T_assembly_mating;
+    const Pose T_assembled = plan.T_world_assembly_goal * A.T_assembly_mating;
     const Eigen::Vector3d back = T_assembled.translation() - plan.T_world_mating_preassembly.translation();
     EXPECT_GT(back.dot(plan.insertion_direction_world), 0.0);
     EXPECT_LT((back - back.dot(plan.insertion_direction_world) * plan.insertion_direction_world).norm(), 1e-6);
     EXPECT_GT(plan.estimatedDuration(), 0.0);
   }
 }
+
+// The paper's scenario on seeded random stable poses, each plan replayed and checked.
+TEST(AssemblyPlanner, ManifoldFromRandomTablePosesPlansValidPerpendicularHandover) {
+  for (std::uint64_t seed : {1u, 2u, 3u}) expectValidPlan("manifold", seed, true);
+}
+
+// The same independent replay for other assemblies (seeds that plan; see docs/planning.md for
+// the success rates per assembly).
+class AssemblyPlannerOther : public ::testing::TestWithParam<std::pair<std::string, std::uint64_t>> {};
+TEST_P(AssemblyPlannerOther, PlansValidReplayedPlan) { expectValidPlan(GetParam().first, GetParam().second, false); }
+INSTANTIATE_TEST_SUITE_P(AssemblyPlanner, AssemblyPlannerOther,
+                         ::testing::Values(std::make_pair(std::string("power_plug"), std::uint64_t{1}),
+                                           std::make_pair(std::string("dsub25"), std::uint64_t{2}),
+                                           std::make_pair(std::string("usb_a"), std::uint64_t{4})),
+                         [](const ::testing::TestParamInfo<AssemblyPlannerOther::ParamType>& param_info) {
+                           return param_info.param.first + "_seed" + std::to_string(param_info.param.second);
+                         });
 
 // The replay check itself finds broken plans (so that its silence above means something).
 TEST(AssemblyPlanner, ReplayCatchesBrokenPlans) {

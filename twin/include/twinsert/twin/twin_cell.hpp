@@ -56,10 +56,12 @@ struct TwinConfig {
   double linear_slop_m = 1e-5;
   double split_impulse_threshold_m = -1e-4;
   double part_margin_m = 1e-4;  // collision margin of parts and fingers (≤ a fifth of the clearance)
-  // Bullet drops a cached contact point once it is this far off (its default is 2 % of the shape
-  // size, tenths of a millimetre here): stale points re-measured along an old normal read as
-  // penetration and jam parts in 0.1 mm clearances. ≤ 0: Bullet's default.
-  double contact_breaking_threshold_m = 1e-4;
+  // Bullet makes contact points for surfaces closer than this and drops a cached point once it is
+  // this far off (its default is 2 % of the shape size, tenths of a millimetre here): stale points
+  // re-measured along an old normal read as penetration and jam parts in 0.1 mm clearances. 0.02 mm
+  // (one margin of a 0.2 mm-clearance part; was 0.1 mm) keeps a peg in its hole from carrying
+  // points on every wall stave within 0.1 mm (docs/twin.md). ≤ 0: Bullet's default.
+  double contact_breaking_threshold_m = 2e-5;
   double table_friction = 0.5;
   double part_friction = 0.3;
   double finger_friction = 0.8;
