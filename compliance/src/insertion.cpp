@@ -1,5 +1,6 @@
 #include "twinsert/compliance/insertion.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -319,20 +320,31 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
     abort(AbortReason::PhaseTimeout, "spiral search timed out", t);
     return;
   }
-  if (axial_force >= params_.spiral_release_force_n) spiral_clock_ += dt_;
-  while (spiral_clock_ >= params_.spiral_step_time_s) {
-    spiral_clock_ -= params_.spiral_step_time_s;
+  // Time for the segment from point i to i+1: the step time, or longer where the path-speed cap asks.
+  auto step_time = [&](long i) {
+    const double capped = params_.spiral_max_path_speed_mps > 0.0
+                              ? (spiral_->point(i + 1) - spiral_->point(i)).norm() / params_.spiral_max_path_speed_mps
+                              : 0.0;
+    return std::max(params_.spiral_step_time_s, capped);
+  };
+  const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
+  const double edge_bound =
+      params_.spiral_edge_ratio > 0.0 ? params_.spiral_edge_ratio * std::max(axial_force, 0.0) : 0.0;
+  const bool on_edge = params_.spiral_edge_ratio > 0.0 &&
+                       lateral_force.norm() > std::max(params_.spiral_lateral_dead_band_n, edge_bound);
+  if (axial_force >= params_.spiral_release_force_n) spiral_clock_ += on_edge ? 0.2 * dt_ : dt_;
+  while (spiral_clock_ >= step_time(spiral_index_)) {
+    spiral_clock_ -= step_time(spiral_index_);
     ++spiral_index_;
   }
   // Between spiral points move linearly, so the arm sees a smooth path through the exact points.
-  const double a = spiral_clock_ / params_.spiral_step_time_s;
+  const double a = spiral_clock_ / step_time(spiral_index_);
   const Eigen::Vector3d lateral = (1.0 - a) * spiral_->point(spiral_index_) + a * spiral_->point(spiral_index_ + 1);
   // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
   spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
   spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
-  const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
-  spiral_lateral_ +=
-      params_.spiral_lateral_admittance_mps_per_n * deadBand(lateral_force, params_.spiral_lateral_dead_band_n) * dt_;
+  spiral_lateral_ += params_.spiral_lateral_admittance_mps_per_n *
+                     deadBand(lateral_force, std::max(params_.spiral_lateral_dead_band_n, edge_bound)) * dt_;
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 

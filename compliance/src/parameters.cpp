@@ -21,6 +21,8 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"spiral_pitch_m", &P::spiral_pitch_m, 1e-5, 0.01},
       {"spiral_delta_theta_rad", &P::spiral_delta_theta_rad, 1e-3, 1.6},
       {"spiral_step_time_s", &P::spiral_step_time_s, 1e-3, 1.0},
+      {"spiral_max_path_speed_mps", &P::spiral_max_path_speed_mps, 0.0, 0.1},
+      {"spiral_edge_ratio", &P::spiral_edge_ratio, 0.0, 5.0},
       {"spiral_max_radius_m", &P::spiral_max_radius_m, 1e-4, 0.02},
       {"spiral_push_force_n", &P::spiral_push_force_n, 0.0, 100.0},
       {"spiral_admittance_mps_per_n", &P::spiral_admittance_mps_per_n, 0.0, 0.01},

@@ -155,6 +155,42 @@ TEST(Insertion, SpiralSamplesAreExactlyTheRodriguesPoints) {
   EXPECT_GT(checked, 100);
 }
 
+TEST(Insertion, SpiralPathSpeedCapKeepsThePointsAndLimitsTheSpeed) {
+  // Without the cap the fixed step time makes the path speed grow with the radius; with it the
+  // command never moves faster than the cap between cycles, and the points stay the same.
+  auto run = [](double cap, double& max_speed, Eigen::Vector3d& point_40) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    InsertionParameters params;
+    params.spiral_max_path_speed_mps = cap;
+    params.spiral_max_radius_m = 0.003;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    arm.setWrench(surfaceWithHole(start, Eigen::Vector2d(5, 5), 0.001));
+    c.start(arm.state());
+    while (c.phase() == Phase::LinearSearch) arm.apply(c.step(arm.state()));
+    max_speed = 0.0;
+    Eigen::Vector3d before = arm.state().T_world_tcp.translation();
+    // The first cycle steps out to the start radius (0.3 mm) in both: the path starts after it.
+    for (int skip = 0; skip < 2; ++skip) arm.apply(c.step(arm.state()));
+    before = arm.state().T_world_tcp.translation();
+    while (c.phase() == Phase::SpiralSearch && arm.cycles() < 100000) {
+      arm.apply(c.step(arm.state()));
+      const Eigen::Vector3d now = arm.state().T_world_tcp.translation();
+      if (c.phase() == Phase::SpiralSearch)
+        max_speed = std::max(max_speed, (now - before).head<2>().norm() / ScriptedArm::kPeriod);
+      before = now;
+    }
+    point_40 = c.spiral()->point(40);
+  };
+  double fast = 0.0, capped = 0.0;
+  Eigen::Vector3d p_fast, p_capped;
+  run(0.0, fast, p_fast);
+  run(0.01, capped, p_capped);
+  EXPECT_GT(fast, 0.015);
+  EXPECT_LE(capped, 0.01 * 1.05);
+  EXPECT_LT((p_fast - p_capped).norm(), 1e-12);
+}
+
 TEST(Insertion, FindsAnOffsetHoleAndInsertsToFullDepth) {
   ScriptedArm arm;
   const Eigen::Vector3d start = arm.state().T_world_tcp.translation();

@@ -8,3 +8,10 @@ target_link_libraries(twinsert_assembly_run PUBLIC twinsert::planning_tamp twins
 add_executable(twinsert-plan src/main.cpp)
 target_link_libraries(twinsert-plan PRIVATE twinsert_assembly_run nlohmann_json::nlohmann_json twinsert_warnings)
 target_compile_definitions(twinsert-plan PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
+
+if(TWINSERT_BUILD_TESTS)
+  add_executable(assembly_run_tests tests/test_assembly_run.cpp)
+  target_link_libraries(assembly_run_tests PRIVATE twinsert_assembly_run twinsert_warnings GTest::gtest_main)
+  target_compile_definitions(assembly_run_tests PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
+  gtest_discover_tests(assembly_run_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endif()

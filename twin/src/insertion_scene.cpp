@@ -1,6 +1,8 @@
 #include "twinsert/twin/insertion_scene.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "twinsert/twin/part_spec.hpp"
@@ -20,6 +22,62 @@ Pose InsertionTask::preAssemblyTcpPose() const {
   return T_world_assembly * T_assembly_mating_pre * T_mating_tcp;
 }
 
+namespace {
+
+// Signed distance of q from the closed polygon `poly` (negative inside).
+double signedDistance(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& q) {
+  double best = std::numeric_limits<double>::infinity();
+  bool inside = false;
+  for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Eigen::Vector2d& a = poly[j];
+    const Eigen::Vector2d& b = poly[i];
+    const Eigen::Vector2d ab = b - a;
+    const double len2 = ab.squaredNorm();
+    const double u = len2 > 0 ? std::clamp((q - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (a + u * ab - q).norm());
+    if ((a.y() > q.y()) != (b.y() > q.y()) && q.x() < a.x() + (q.y() - a.y()) * ab.x() / ab.y()) inside = !inside;
+  }
+  return inside ? -best : best;
+}
+
+// Engaged axial range of one feature: its extent less the chamfer at its entry end.
+std::pair<double, double> wallRange(const core::PartFeature& f) {
+  double lo = std::min(f.axial_min, f.axial_max), hi = std::max(f.axial_min, f.axial_max);
+  if (std::abs(f.entry - hi) < 1e-9)
+    hi -= f.chamfer;
+  else if (std::abs(f.entry - lo) < 1e-9)
+    lo += f.chamfer;
+  return {lo, hi};
+}
+
+}  // namespace
+
+std::vector<FitCheck> fitChecksFromAssembly(const core::AssemblyModel& a) {
+  std::vector<FitCheck> fits;
+  for (const core::FeaturePair& pair : a.pairs) {
+    const core::PartFeature* fm = a.mating.feature(pair.mating_feature);
+    const core::PartFeature* fa = a.assembly.feature(pair.assembly_feature);
+    if (fm == nullptr || fa == nullptr || fm->profile.size() < 3 || fa->profile.size() < 3) continue;
+    if (fm->role == fa->role) continue;  // not a peg in a hole
+    FitCheck f;
+    f.peg_on_mating = fm->role == "peg";
+    const core::PartFeature& peg = f.peg_on_mating ? *fm : *fa;
+    const core::PartFeature& hole = f.peg_on_mating ? *fa : *fm;
+    f.name = peg.name + "/" + hole.name;
+    f.T_part_peg = peg.T_part_feature;
+    f.T_part_hole = hole.T_part_feature;
+    f.peg_profile = peg.profile;
+    f.hole_profile = hole.profile;
+    const auto [plo, phi] = wallRange(peg);
+    const auto [hlo, hhi] = wallRange(hole);
+    f.z_min = std::max(plo, hlo);
+    f.z_max = std::min(phi, hhi);
+    f.radial_clearance_m = 0.5 * pair.diametral_clearance;
+    if (f.z_max > f.z_min) fits.push_back(std::move(f));
+  }
+  return fits;
+}
+
 InsertionTask squarePegTask(const core::CellDescription& cell) {
   SquarePegHole d;
   d.peg_length = 0.050;
@@ -37,6 +95,21 @@ InsertionTask squarePegTask(const core::CellDescription& cell) {
   t.depth_tolerance_m = 0.0005;
   // A square peg can sit off-centre by the radial clearance along both sides: the diagonal.
   t.lateral_tolerance_m = std::sqrt(2.0) * d.radial_clearance + 1e-4;
+  // The fit: both feature frames on the hole's entry plane, z down into the hole; the peg's last
+  // millimetre (its chamfer) is left out of the engaged length.
+  FitCheck fit;
+  fit.name = "peg/hole";
+  fit.peg_on_mating = true;
+  const Pose flip(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()));
+  fit.T_part_hole = Pose(Eigen::Translation3d(0, 0, d.blockHeight())) * flip;
+  fit.T_part_peg = Pose(Eigen::Translation3d(0, 0, d.hole_depth)) * flip;
+  const double a = 0.5 * d.peg_side, b = 0.5 * d.holeSide();
+  fit.peg_profile = {{-a, -a}, {a, -a}, {a, a}, {-a, a}};
+  fit.hole_profile = {{-b, -b}, {b, -b}, {b, b}, {-b, b}};
+  fit.z_min = 0.0;
+  fit.z_max = d.hole_depth - d.peg_chamfer;
+  fit.radial_clearance_m = d.radial_clearance;
+  t.fits = {fit};
   // TCP 42 mm above the tip, pointing down the peg, fingers across it.
   t.T_mating_tcp = Pose(Eigen::Translation3d(0, 0, 0.042)) * Pose(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()));
   t.grasp_width_m = d.peg_side;
@@ -59,6 +132,7 @@ InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::As
   t.depth_tolerance_m = a.mating.success_tolerance.axial > 0 ? a.mating.success_tolerance.axial : 0.0005;
   t.lateral_tolerance_m =
       a.mating.success_tolerance.lateral > 0 ? a.mating.success_tolerance.lateral : a.max_diametral_clearance;
+  t.fits = fitChecksFromAssembly(a);
 
   // The grasp, in the mating part's frame whose insertion axis is the mating frame's z.
   const Pose& T_pm = a.mating.T_part_mating;
@@ -133,15 +207,52 @@ InsertionScene setUpInsertionScene(TwinCell& cell, const InsertionTask& task, co
   return scene;
 }
 
-InsertionTruth insertionTruth(const TwinCell& cell, const InsertionTask& task, const InsertionScene& scene) {
-  const Pose T_rel = cell.truePartPose(scene.assembly_body).inverse() * cell.truePartPose(scene.mating_body);
+InsertionTruth evaluateInsertion(const InsertionTask& task, const Pose& T_rel) {
   const Eigen::Vector3d d = T_rel.translation() - task.T_assembly_mating_assembled.translation();
   const Eigen::Vector3d& dir = task.insertion_direction_assembly;
   InsertionTruth t;
   t.depth_short_m = -d.dot(dir);
   t.lateral_error_m = (d - d.dot(dir) * dir).norm();
-  // Half a millimetre beyond the controller's tolerance: the part settles after the last cycle.
-  t.inserted = t.depth_short_m <= task.depth_tolerance_m + 0.0005 && t.lateral_error_m <= task.lateral_tolerance_m;
+  t.depth_ok = t.depth_short_m <= task.depth_tolerance_m + task.fit_allowance_m;
+  t.inserted_strict = t.depth_ok && t.lateral_error_m <= task.lateral_tolerance_m;
+  if (task.fits.empty()) {
+    t.fit_excess_m = t.lateral_error_m - task.lateral_tolerance_m;
+    t.fit_ok = t.lateral_error_m <= task.lateral_tolerance_m;
+  } else {
+    // Both parts in the assembly part's frame: the assembly part at the identity, the mating part
+    // at its true relative pose.
+    t.fit_excess_m = -std::numeric_limits<double>::infinity();
+    for (const FitCheck& f : task.fits) {
+      const Pose T_peg = f.peg_on_mating ? T_rel * f.T_part_peg : f.T_part_peg;
+      const Pose T_hole = f.peg_on_mating ? f.T_part_hole : T_rel * f.T_part_hole;
+      const Pose T_hole_peg = T_hole.inverse() * T_peg;
+      for (const double z : {f.z_min, f.z_max}) {
+        for (const Eigen::Vector2d& q : f.peg_profile) {
+          const Eigen::Vector3d p = T_hole_peg * Eigen::Vector3d(q.x(), q.y(), z);
+          const double e = signedDistance(f.hole_profile, p.head<2>());
+          if (e > t.fit_excess_m) {
+            t.fit_excess_m = e;
+            t.worst_fit = f.name;
+          }
+        }
+      }
+    }
+    t.fit_ok = t.fit_excess_m <= task.fit_allowance_m;
+  }
+  t.inserted = t.depth_ok && t.fit_ok;
+  return t;
+}
+
+InsertionTruth insertionTruth(const TwinCell& cell, const InsertionTask& task, const InsertionScene& scene) {
+  const Pose T_rel = cell.truePartPose(scene.assembly_body).inverse() * cell.truePartPose(scene.mating_body);
+  InsertionTruth t = evaluateInsertion(task, T_rel);
+  for (const ContactInfo& c : cell.contacts()) {
+    if ((c.body_a == task.mating.name && c.body_b == task.assembly.name) ||
+        (c.body_a == task.assembly.name && c.body_b == task.mating.name))
+      t.contact_penetration_m = std::max(t.contact_penetration_m, -c.distance_m);
+  }
+  t.inside_but_for_penetration =
+      t.depth_ok && !t.fit_ok && t.fit_excess_m <= task.fit_allowance_m + t.contact_penetration_m;
   return t;
 }
 

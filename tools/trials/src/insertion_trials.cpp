@@ -97,6 +97,11 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
   const twin::InsertionTruth truth = twin::insertionTruth(twin, task, scene);
   out.true_depth_short_m = truth.depth_short_m;
   out.true_lateral_error_m = truth.lateral_error_m;
+  out.true_fit_excess_m = truth.fit_excess_m;
+  out.worst_fit = truth.worst_fit;
+  out.final_penetration_m = truth.contact_penetration_m;
+  out.inserted_strict = truth.inserted_strict;
+  out.inside_but_for_penetration = truth.inside_but_for_penetration;
   out.inserted_true = truth.inserted;
   out.success = out.failure.empty() && out.controller.success && out.inserted_true;
   if (out.failure.empty() && !out.success) {
@@ -104,8 +109,14 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
       out.failure = "time_limit";
     else if (!out.controller.success)
       out.failure = compliance::abortReasonName(out.controller.reason);
+    else if (!truth.depth_ok)
+      out.failure = "short_in_truth";  // the controller believed it was in; the part is not at full depth
+    else if (truth.inside_but_for_penetration)
+      // At full depth, beyond the fit by no more than the twin's wall penetration at that moment:
+      // a rigid wall would have held the part inside the fit. Ambiguous; counted as a failure.
+      out.failure = "beyond_fit_by_penetration";
     else
-      out.failure = "not_inserted_in_truth";  // the controller believed it was in; the twin disagrees
+      out.failure = "beyond_fit_in_truth";
   }
   return out;
 }
@@ -138,6 +149,9 @@ Summary summarize(const std::vector<TrialOutcome>& outcomes) {
     } else {
       ++s.failures[o.failure.substr(0, o.failure.find(':'))];
     }
+    if (o.failure.empty() && o.controller.success && o.inserted_strict) ++s.successes_strict;
+    if (o.failure == "beyond_fit_by_penetration") ++s.ambiguous;
+    s.final_penetration_max_m = std::max(s.final_penetration_max_m, o.final_penetration_m);
     peak.push_back(o.controller.peak_force_n);
     s.peak_force_max_n = std::max(s.peak_force_max_n, o.controller.peak_force_n);
     s.peak_torque_max_nm = std::max(s.peak_torque_max_nm, o.controller.peak_torque_nm);
@@ -198,6 +212,11 @@ std::string summaryToJson(const std::string& task, const std::string& strategy, 
          {"peak_torque_nm", o.controller.peak_torque_nm},
          {"true_depth_short_mm", o.true_depth_short_m * 1e3},
          {"true_lateral_error_mm", o.true_lateral_error_m * 1e3},
+         {"true_fit_excess_mm", o.true_fit_excess_m * 1e3},
+         {"worst_fit", o.worst_fit},
+         {"final_penetration_mm", o.final_penetration_m * 1e3},
+         {"inserted_strict", o.inserted_strict},
+         {"inside_but_for_penetration", o.inside_but_for_penetration},
          {"max_penetration_mm", o.max_penetration_m * 1e3},
          {"grasp_slip_events", o.grasp_slip_events}});
   }
@@ -216,6 +235,9 @@ std::string summaryToJson(const std::string& task, const std::string& strategy, 
               {"peak_torque_nm_max", s.peak_torque_max_nm},
               {"max_penetration_mm", s.max_penetration_m * 1e3},
               {"failures", s.failures},
+              {"successes_strict", s.successes_strict},
+              {"ambiguous_by_penetration", s.ambiguous},
+              {"final_penetration_mm_max", s.final_penetration_max_m * 1e3},
               {"per_trial", trials}}
       .dump(2);
 }

@@ -178,6 +178,10 @@ int main(int argc, char** argv) {
           s.total_s.median, s.total_s.p90);
       std::printf("  peak force median %.1f N, max %.1f N; peak torque max %.2f N m; max penetration %.3f mm\n",
                   s.peak_force_median_n, s.peak_force_max_n, s.peak_torque_max_nm, s.max_penetration_m * 1e3);
+      std::printf(
+          "  strict criterion (part origin within %.3f mm): %d/%d; in the fit but for the twin's wall penetration: %d "
+          "(max penetration at the check %.3f mm)\n",
+          task.lateral_tolerance_m * 1e3, s.successes_strict, s.trials, s.ambiguous, s.final_penetration_max_m * 1e3);
       for (const auto& [reason, count] : s.failures) std::printf("  failure %s: %d\n", reason.c_str(), count);
       nlohmann::json j = nlohmann::json::parse(trials::summaryToJson(task.name, strategy, s, outcomes));
       nlohmann::json p = nlohmann::json::object();

@@ -39,6 +39,64 @@ TEST(InsertionTrials, SamplesAreSeededAndInsideTheirBounds) {
   EXPECT_NE(sampleTrial(m, 1).scene.hole_offset_m, sampleTrial(m, 2).scene.hole_offset_m);
 }
 
+// The ground truth on constructed poses: what the fit allows counts as inserted, beyond it not.
+core::Pose displaced(const InsertionTask& t, const Eigen::Vector3d& d_assembly, const Eigen::Matrix3d& R) {
+  core::Pose T = t.T_assembly_mating_assembled;
+  T.translation() += d_assembly;
+  T.linear() = R * T.linear();
+  return T;
+}
+
+TEST(InsertionTruth, SquarePegInsideItsClearanceIsInsertedBeyondItNot) {
+  const InsertionTask t = squarePegTask(cell());  // 0.5 mm radial clearance, square profile
+  const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+  EXPECT_TRUE(twin::evaluateInsertion(t, t.T_assembly_mating_assembled).inserted);
+  EXPECT_TRUE(twin::evaluateInsertion(t, displaced(t, {0.00045, 0, 0}, I)).inserted);
+  // A corner: 0.5 mm along both sides, 0.71 mm off centre, still inside the square fit.
+  const auto corner = twin::evaluateInsertion(t, displaced(t, {0.0005, 0.0005, 0}, I));
+  EXPECT_TRUE(corner.inserted);
+  EXPECT_NEAR(corner.lateral_error_m, 0.000707, 1e-6);
+  // Beyond the clearance along one side by more than the allowance: not inserted.
+  const auto beyond = twin::evaluateInsertion(t, displaced(t, {0.0005 + 2 * t.fit_allowance_m, 0, 0}, I));
+  EXPECT_FALSE(beyond.inserted);
+  EXPECT_TRUE(beyond.depth_ok);
+  EXPECT_NEAR(beyond.fit_excess_m, 2 * t.fit_allowance_m, 1e-9);
+  // Short of full depth by more than the tolerance: not inserted, whatever the lateral error.
+  EXPECT_FALSE(twin::evaluateInsertion(t, displaced(t, {0, 0, t.depth_tolerance_m + 0.0002}, I)).inserted);
+  EXPECT_TRUE(twin::evaluateInsertion(t, displaced(t, {0, 0, t.depth_tolerance_m - 0.0001}, I)).inserted);
+}
+
+TEST(InsertionTruth, ConnectorFitsFollowTheirProfilesAndTilt) {
+  const InsertionTask t = taskFromAssembly(cell(), core::loadAssembly(TWINSERT_ASSETS_DIR "/parts/usb_a"));
+  ASSERT_EQ(t.fits.size(), 2u);  // shell in opening, tongue in slot
+  const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+  // The shell (12 x 4.5 mm) in the opening (12.3 x 4.8): 0.15 mm radial, 0.21 mm in a corner.
+  // The strict figure (0.13 mm at the part's origin) refuses both; the fit takes both.
+  for (const Eigen::Vector3d& d : {Eigen::Vector3d(0.00012, 0, 0), Eigen::Vector3d(0.00012, 0.00012, 0)}) {
+    const auto r = twin::evaluateInsertion(t, displaced(t, d, I));
+    EXPECT_TRUE(r.inserted) << d.transpose() << " excess " << r.fit_excess_m;
+  }
+  EXPECT_FALSE(twin::evaluateInsertion(t, displaced(t, {0.00012, 0.00012, 0}, I)).inserted_strict);
+  // 0.3 mm off along the long side: the shell would be inside the opening's wall.
+  const auto out = twin::evaluateInsertion(t, displaced(t, {0.0003, 0, 0}, I));
+  EXPECT_FALSE(out.inserted);
+  EXPECT_GT(out.fit_excess_m, t.fit_allowance_m);
+  // A tilt of 0.5 degrees about the shell's entry point moves the part's origin (20 mm behind
+  // it) by 0.17 mm — beyond the strict figure — while the 12 mm shell stays inside the fit
+  // (0.1 mm at its tip); 2 degrees (0.42 mm at the tip) does not.
+  auto tilted = [&](double deg) {
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(deg * M_PI / 180.0, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    const Eigen::Vector3d pivot(0, 0, 0.018);  // the opening's entry, assembly frame
+    core::Pose T = t.T_assembly_mating_assembled;
+    T.translation() = pivot + R * (T.translation() - pivot);
+    T.linear() = R * T.linear();
+    return twin::evaluateInsertion(t, T);
+  };
+  EXPECT_TRUE(tilted(0.5).inserted);
+  EXPECT_FALSE(tilted(0.5).inserted_strict);
+  EXPECT_FALSE(tilted(2.0).inserted);
+}
+
 TEST(InsertionTrials, SquarePegInsertsAndTheTwinAgrees) {
   const InsertionTask task = squarePegTask(cell());
   TrialOptions options;
@@ -47,7 +105,8 @@ TEST(InsertionTrials, SquarePegInsertsAndTheTwinAgrees) {
   EXPECT_GE(s.successes, 3) << summaryToJson(task.name, "paper", s, outcomes);
   for (const TrialOutcome& o : outcomes) {
     if (!o.success) continue;
-    EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + 0.0005);
+    EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + task.fit_allowance_m);
+    EXPECT_LE(o.true_fit_excess_m, task.fit_allowance_m);
     EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
   }
   const auto json = nlohmann::json::parse(summaryToJson(task.name, "paper", s, outcomes));
@@ -97,7 +156,8 @@ TEST(InsertionTrialsGuided, InsertsTheSquarePegFromAnOffsetOfOneAndAHalfMillimet
       EXPECT_TRUE(o.success) << "seed " << o.seed << ": " << o.failure << " " << o.controller.message;
       EXPECT_GT(o.controller.phase_time_s[1], 0.0) << "the hole was searched for";
       EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
-      EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + 0.0005);
+      EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + task.fit_allowance_m);
+      EXPECT_LE(o.true_fit_excess_m, task.fit_allowance_m);
     }
   }
 }

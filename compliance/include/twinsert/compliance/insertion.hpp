@@ -37,6 +37,16 @@ struct InsertionParameters {
   double spiral_pitch_m = 0.0006;  // radial growth per turn (≤ the capture width)
   double spiral_delta_theta_rad = 12.5 * M_PI / 180.0;
   double spiral_step_time_s = 0.024;  // time per spiral point (the paper's robot: ~0.1 s)
+  // Cap on the path speed between spiral points: a point takes at least its chord length / this
+  // (the fixed step time alone makes the path speed grow with the radius, 27 mm/s at 3 mm, which
+  // is where the lateral force spikes come from). The points stay the paper's Rodrigues points.
+  // ≤ 0: no cap (the step time alone).
+  double spiral_max_path_speed_mps = 0.0;
+  // Edge hold: a lateral force beyond spiral_edge_ratio × the axial force (more than friction can
+  // give) means the part rests on the hole's edge or chamfer; the spiral then crawls at a fifth of
+  // its pace and the lateral admittance follows the force beyond that bound, so the chamfer
+  // centres the part instead of the spiral dragging it out. ≤ 0: off (the paper's spiral).
+  double spiral_edge_ratio = 0.0;
   double spiral_max_radius_m = 0.004;
   double spiral_push_force_n = 8.0;             // axial preload held by admittance while searching
   double spiral_admittance_mps_per_n = 0.0004;  // axial velocity per newton of preload error

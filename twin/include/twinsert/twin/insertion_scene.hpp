@@ -5,12 +5,29 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "twinsert/core/cell.hpp"
 #include "twinsert/core/part_model.hpp"
 #include "twinsert/twin/twin_cell.hpp"
 
 namespace twinsert::twin {
+
+// One fit of the assembly for the ground truth: a peg's wall (on either part) inside its hole's
+// wall. Both feature frames share the insertion axis as z and coincide when assembled.
+struct FitCheck {
+  std::string name;                                 // "peg/hole"
+  bool peg_on_mating = true;                        // which part carries the peg
+  core::Pose T_part_peg = core::Pose::Identity();   // peg feature frame in its part
+  core::Pose T_part_hole = core::Pose::Identity();  // hole feature frame in its part
+  std::vector<Eigen::Vector2d> peg_profile;         // peg wall polygon in its frame's xy
+  std::vector<Eigen::Vector2d> hole_profile;        // hole wall polygon in its frame's xy
+  double z_min = 0.0, z_max = 0.0;                  // engaged axial range, chamfers excluded
+  double radial_clearance_m = 0.0;                  // half the diametral clearance (reported)
+};
+
+// The fits of an assembly's feature pairs (pairs whose engaged length is empty are left out).
+std::vector<FitCheck> fitChecksFromAssembly(const core::AssemblyModel& assembly);
 
 // One peg-in-hole task: what the plan believes (nominal poses) plus the bodies the twin simulates.
 struct InsertionTask {
@@ -23,7 +40,15 @@ struct InsertionTask {
   double insertion_depth_m = 0.0;                                            // from the entry surface to fully inserted
   double pre_assembly_offset_m = 0.0;                                        // back-off from assembled at the start
   double depth_tolerance_m = 0.0005;
-  double lateral_tolerance_m = 0.0005;               // true lateral error that still counts as inserted
+  // The strict figure kept beside the fit check: lateral error of the mating part's origin (the
+  // part file's success_tolerance.lateral).
+  double lateral_tolerance_m = 0.0005;
+  // Ground truth "inserted": at full depth within depth_tolerance_m + fit_allowance_m, and every
+  // fit's peg wall inside its hole wall (at both ends of the engaged length) within
+  // fit_allowance_m: what the clearances allow geometrically, whatever the direction (a corner of
+  // a rectangular fit allows the diagonal), tilt included. Empty fits: lateral_tolerance_m decides.
+  std::vector<FitCheck> fits;
+  double fit_allowance_m = 5e-5;
   core::Pose T_mating_tcp = core::Pose::Identity();  // the grasp: TCP in the mating part's frame
   double grasp_width_m = 0.0;                        // jaw width across the part at the grasp
   std::string arm = "right";
@@ -73,10 +98,23 @@ InsertionScene setUpInsertionScene(TwinCell& cell, const InsertionTask& task, co
 
 // Ground truth after an insertion: how far the mating part is from fully assembled.
 struct InsertionTruth {
-  double depth_short_m = 0.0;  // along the insertion axis; 0 when fully in
-  double lateral_error_m = 0.0;
-  bool inserted = false;  // within the task's tolerances
+  double depth_short_m = 0.0;    // along the insertion axis; 0 when fully in
+  double lateral_error_m = 0.0;  // of the mating part's origin, off the insertion axis
+  // Deepest point of any peg wall outside its hole wall (m; negative: the smallest margin left
+  // inside), and the fit it belongs to.
+  double fit_excess_m = 0.0;
+  std::string worst_fit;
+  double contact_penetration_m = 0.0;  // deepest mating/assembly contact penetration now (twin)
+  bool depth_ok = false;               // depth_short_m ≤ depth_tolerance_m + fit_allowance_m
+  bool fit_ok = false;                 // fit_excess_m ≤ fit_allowance_m (or the strict check without fits)
+  bool inserted = false;               // depth_ok && fit_ok
+  bool inserted_strict = false;        // depth_ok && lateral_error_m ≤ lateral_tolerance_m (the old figure)
+  // depth_ok and beyond the fit by no more than fit_allowance_m + contact_penetration_m: inside
+  // the fit but for the twin's own wall penetration — ambiguous, not counted as inserted.
+  bool inside_but_for_penetration = false;
 };
+// The truth for a given true pose of the mating part in the assembly part's frame.
+InsertionTruth evaluateInsertion(const InsertionTask& task, const core::Pose& T_assembly_mating_true);
 InsertionTruth insertionTruth(const TwinCell& cell, const InsertionTask& task, const InsertionScene& scene);
 
 }  // namespace twinsert::twin

@@ -43,11 +43,16 @@ TrialSample sampleTrial(const TrialErrorModel& model, std::uint64_t seed);
 struct TrialOutcome {
   std::uint64_t seed = 0;
   TrialSample sample;
-  compliance::InsertionResult controller;  // what the controller believed
-  bool inserted_true = false;              // what the twin's ground truth says
-  bool success = false;                    // both
-  double true_depth_short_m = 0.0;         // how far from fully assembled (ground truth)
-  double true_lateral_error_m = 0.0;
+  compliance::InsertionResult controller;   // what the controller believed
+  bool inserted_true = false;               // what the twin's ground truth says
+  bool success = false;                     // both
+  double true_depth_short_m = 0.0;          // how far from fully assembled (ground truth)
+  double true_lateral_error_m = 0.0;        // of the part's origin (the strict figure's measure)
+  double true_fit_excess_m = 0.0;           // deepest peg wall point outside its hole (negative: inside)
+  std::string worst_fit;                    // the fit it belongs to
+  double final_penetration_m = 0.0;         // deepest mating/assembly penetration at the truth check
+  bool inserted_strict = false;             // the old criterion: part origin within success_tolerance.lateral
+  bool inside_but_for_penetration = false;  // beyond the fit only by the twin's wall penetration (ambiguous)
   double max_penetration_m = 0.0;
   long grasp_slip_events = 0;                  // twin ground truth: overloads that made the part slip in the hand
   std::string failure;                         // empty on success
@@ -76,6 +81,9 @@ struct Summary {
   double peak_torque_max_nm = 0.0;
   double max_penetration_m = 0.0;
   std::map<std::string, int> failures;
+  int successes_strict = 0;  // controller success and the strict (old) truth criterion
+  int ambiguous = 0;         // controller success, in the fit but for the twin's wall penetration
+  double final_penetration_max_m = 0.0;
 };
 
 // Wilson score interval at 95% (z = 1.96).
