@@ -53,5 +53,28 @@ INSTANTIATE_TEST_SUITE_P(Connectors, AssemblyOnTwin,
                                            Case{"vacuum_tube", 4}, Case{"dsub25", 2}, Case{"dsub25", 3}),
                          [](const auto& p) { return p.param.assembly + "_seed" + std::to_string(p.param.seed); });
 
+// The same with the twin's seeded error injection on: parts placed 1 mm / 2° off where they are
+// dropped, and each grasp displaced 0.5 mm and turned 0.01 rad in the hand at closure. The plan
+// still comes from the parts' true poses (as a camera would give them), so only the in-hand errors
+// are left for the handover, the straight descent and the compliant phase to absorb.
+TEST(AssemblyOnTwinWithErrors, GraspErrorsAreAbsorbed) {
+  for (const Case& c : {Case{"power_plug", 1}, Case{"usb_a", 4}}) {
+    const core::AssemblyModel model = core::loadAssembly(std::string(TWINSERT_ASSETS_DIR) + "/parts/" + c.assembly);
+    const planning::AssemblyPlanner planner(cell(), model);
+    AssemblyRunOptions o;
+    o.seed = c.seed;
+    o.twin.errors.part_position_sigma_m = 0.001;
+    o.twin.errors.part_yaw_sigma_rad = 0.035;
+    o.twin.errors.grasp_offset_sigma_m = 0.0005;
+    o.twin.errors.grasp_rotation_sigma_rad = 0.01;
+    const AssemblyRunResult r = runAssemblyOnTwin(cell(), model, planner, o);
+    ASSERT_TRUE(r.plan.success) << c.assembly << ": " << r.plan.failure_reason;
+    ASSERT_TRUE(r.executed) << c.assembly << ": " << r.failure;
+    EXPECT_GT(r.preassembly_lateral_error_m, 1e-5) << c.assembly << ": the injected grasp error left no trace";
+    EXPECT_TRUE(r.inserted) << c.assembly << ": " << r.failure << " (pre-assembly lateral error "
+                            << r.preassembly_lateral_error_m << " m)";
+  }
+}
+
 }  // namespace
 }  // namespace twinsert::tools
