@@ -44,12 +44,12 @@ r = job.get("result") or {}
 ex = r.get("execution") or {}
 done = {s["name"]: s["duration_s"] for s in ex.get("stages", [])}
 print("  %-22s %10s %10s" % ("stage", "planned s", "twin s"))
-for name, est in plan["stages"].items():
+for name, est in plan["stages"]:
     print("  %-22s %10.2f %10s" % (name, est, "%.2f" % done[name] if name in done else "-"))
 print("paper's robot (FACTS 1): mating 7 + 23 + 22 + 4 s, assembly 7 + 6 s, compliant 8 + 25 + 3 s")
 ins = r.get("insertion") or {}
 t = ins.get("phase_time_s", {})
-print("job %s: %s (%s)" % (job["id"], job["state"], job.get("message", "")))
+print("job %s: %s%s" % (job["id"], job["state"], " (%s)" % job["message"] if job.get("message") else ""))
 if ins:
     print("  insertion: %s, linear %.2f s, spiral %.2f s, impedance %.2f s; peak force %.1f N, depth %.2f mm"
           % (ins.get("reason"), t.get("linear", 0), t.get("spiral", 0), t.get("impedance", 0),

@@ -38,7 +38,8 @@ def plan_summary(r):
               "best_handover_angle_deg", "estimated_duration_s", "warnings"):
         if k in plan:
             out[k] = plan[k]
-    out["stages"] = {s["name"]: round(s["estimated_time_s"], 2) for s in plan.get("stages", [])}
+    # In execution order (a list: JSON objects lose their order when printed sorted).
+    out["stages"] = [[s["name"], round(s["estimated_time_s"], 2)] for s in plan.get("stages", [])]
     return out
 
 
