@@ -29,7 +29,7 @@ done
 echo "== scene: the manifold connector's two parts at random stable poses on the table (seed 4)"
 "${cli[@]}" reset --scenario table --assembly manifold --seed 4
 echo "== assemble: plan (regrasp graph, perpendicular handover, RRT-connect), execute, compliant insertion"
-echo "   (the twin simulates every contact of the 15 peg-hole pairs: this takes a few minutes)"
+echo "   (the twin simulates every contact of the 15 peg-hole pairs: about 40 s on an idle 2-core machine)"
 "${cli[@]}" assemble manifold --seed 4 --wait 1800 > "$out/manifold_job.json"
 python3 - "$out/manifold_job.json" <<'PY'
 import json, sys

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <ostream>
 #include <memory>
 #include <string>
 
@@ -25,6 +26,9 @@ struct Case {
   std::string assembly;
   std::uint64_t seed;
 };
+
+// Readable test output instead of the bytes of the struct.
+void PrintTo(const Case& c, std::ostream* os) { *os << c.assembly << " seed " << c.seed; }
 
 class AssemblyOnTwin : public ::testing::TestWithParam<Case> {};
 
