@@ -9,13 +9,13 @@
 #include <set>
 #include <thread>
 
+#include "twinsert/compliance/parameters.hpp"
 #include "twinsert/protocol/line_decoder.hpp"
 #include "twinsert/server/backend.hpp"
 #include "twinsert/server/control_loop.hpp"
 #include "twinsert/server/insert_request.hpp"
 #include "twinsert/server/jobs.hpp"
 #include "twinsert/server/planning_service.hpp"
-#include "twinsert/compliance/parameters.hpp"
 
 #ifndef TWINSERT_ASSETS_DIR
 #define TWINSERT_ASSETS_DIR "assets"
