@@ -108,12 +108,6 @@ std::optional<StoredPlan> PlanningService::find(const std::string& id) const {
   return it->second;
 }
 
-Json poseToJson(const core::Pose& T) {
-  const Eigen::Quaterniond q(T.linear());
-  return Json{{"position", {T.translation().x(), T.translation().y(), T.translation().z()}},
-              {"quaternion_xyzw", {q.x(), q.y(), q.z(), q.w()}}};
-}
-
 core::Pose poseFromParams(const ParamReader& params, const std::string& key) {
   const ParamReader p = params.object(key);
   p.allowOnly({"position", "quaternion_xyzw"});

@@ -80,7 +80,6 @@ PlanRequest parsePlanRequest(const protocol::ParamReader& params, const core::Ce
                              const std::vector<std::pair<std::string, core::Pose>>& scene_parts,
                              const std::vector<core::Joint6>& arm_q);
 
-protocol::Json poseToJson(const core::Pose& T);
 // {"position": [x, y, z], "quaternion_xyzw": [x, y, z, w]}; throws ProtocolError InvalidParams.
 core::Pose poseFromParams(const protocol::ParamReader& params, const std::string& key);
 
