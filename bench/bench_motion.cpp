@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "test_support.hpp"  // planning/motion/tests: the tests' random configurations
 #include "twinsert/core/cell.hpp"
 #include "twinsert/planning/collision_world.hpp"
 #include "twinsert/planning/motion.hpp"
@@ -31,6 +32,7 @@ using twinsert::core::Joint6;
 using twinsert::core::Pose;
 using twinsert::planning::ArmJointLimits;
 using twinsert::planning::CollisionWorld;
+using twinsert::planning::test::randomWithinOneTurn;
 
 constexpr int kQueries = 50;
 
@@ -46,21 +48,6 @@ CollisionGeometry box(double x, double y, double z, const Eigen::Vector3d& at) {
   g.T_link_geometry = Pose::Identity();
   g.T_link_geometry.translation() = at;
   return g;
-}
-
-// Uniform within one turn of home on every joint: every pose of the arm once, without the copies a
-// full turn away that the torso and table make unreachable (docs/motion.md).
-Joint6 randomWithinOneTurn(std::mt19937_64& rng, const ArmJointLimits& limits, const Joint6& home) {
-  Joint6 q;
-  for (int i = 0; i < 6; ++i) {
-    double lo = limits.lower[i], hi = limits.upper[i];
-    if (hi - lo > 2.0 * M_PI) {
-      lo = std::max(lo, home[i] - M_PI);
-      hi = std::min(hi, home[i] + M_PI);
-    }
-    q[i] = std::uniform_real_distribution<double>(lo, hi)(rng);
-  }
-  return q;
 }
 
 struct Query {

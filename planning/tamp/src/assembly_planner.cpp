@@ -462,14 +462,19 @@ class JobPlanner {
   }
 
   // ---- Plan step builders.
-  PlanStep jointStep(int arm, const std::vector<Joint6>& path, const std::string& part, const std::string& stage,
-                     const std::string& label) const {
+  static PlanStep step(StepKind kind, int arm, const std::string& part, const std::string& stage,
+                       const std::string& label) {
     PlanStep s;
-    s.kind = StepKind::JointMotion;
+    s.kind = kind;
     s.arm = kArmNames[arm];
     s.part = part;
     s.stage = stage;
     s.label = label;
+    return s;
+  }
+  PlanStep jointStep(int arm, const std::vector<Joint6>& path, const std::string& part, const std::string& stage,
+                     const std::string& label) const {
+    PlanStep s = step(StepKind::JointMotion, arm, part, stage, label);
     s.trajectory =
         timeParameterize(path, limits_[static_cast<size_t>(arm)], opt_.velocity_scale, opt_.acceleration_scale);
     s.duration_s = s.trajectory.duration();
@@ -477,12 +482,7 @@ class JobPlanner {
   }
   PlanStep linearStep(int arm, const std::vector<Joint6>& path, const std::string& part, const std::string& stage,
                       const std::string& label) const {
-    PlanStep s;
-    s.kind = StepKind::LinearMove;
-    s.arm = kArmNames[arm];
-    s.part = part;
-    s.stage = stage;
-    s.label = label;
+    PlanStep s = step(StepKind::LinearMove, arm, part, stage, label);
     s.linear = timeLinearPath(path, impl_.kinematics[static_cast<size_t>(arm)], limits_[static_cast<size_t>(arm)],
                               opt_.linear_speed_mps, opt_.linear_accel_mps2);
     s.duration_s = s.linear.duration();
@@ -490,12 +490,7 @@ class JobPlanner {
   }
   PlanStep gripperStep(int arm, bool close, double width, const std::string& part, const std::string& stage,
                        const std::string& label) const {
-    PlanStep s;
-    s.kind = close ? StepKind::GripperClose : StepKind::GripperOpen;
-    s.arm = kArmNames[arm];
-    s.part = part;
-    s.stage = stage;
-    s.label = label;
+    PlanStep s = step(close ? StepKind::GripperClose : StepKind::GripperOpen, arm, part, stage, label);
     s.gripper_width_m = width;
     s.gripper_force_n = close ? opt_.gripper_force_n : 0.0;
     s.duration_s = close ? kCloseTime : kOpenTime;
