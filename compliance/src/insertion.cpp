@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <stdexcept>
@@ -84,6 +85,7 @@ InsertionController::InsertionController(const core::ArmKinematics& kinematics, 
                                          double control_period_s)
     : kinematics_(kinematics),
       R_tcp_sensor_(T_tcp_sensor.linear()),
+      p_tcp_sensor_(T_tcp_sensor.translation()),
       params_(params),
       goal_(goal),
       v_(goal.insertion_direction_world.normalized()),
@@ -122,6 +124,10 @@ void InsertionController::start(const core::ArmState& s) {
   t0_ = s.time_s;
   p_start_ = s.T_world_tcp.translation();
   R_start_ = s.T_world_tcp.linear();
+  yaw_cmd_ = 0.0;
+  yaw_slew_target_ = 0.0;
+  yaw_slewing_ = false;
+  pass_transition_ = false;
   p_cmd_ = p_start_;
   contact_travel_ = goal_.approach_distance_m;
   spiral_.reset();
@@ -170,7 +176,7 @@ void InsertionController::abort(AbortReason reason, const std::string& message, 
 
 core::ArmCommand InsertionController::commandTo(const Eigen::Vector3d& p_world, const core::ArmState& s) {
   core::Pose T = core::Pose::Identity();
-  T.linear() = R_start_;
+  T.linear() = yaw_cmd_ == 0.0 ? R_start_ : Eigen::Matrix3d(Eigen::AngleAxisd(yaw_cmd_, v_) * R_start_);
   T.translation() = p_world;
   std::array<core::Joint6, core::UrKinematics::kMaxSolutions> solutions;
   const int n = kinematics_.solveTcp(T, s.q_target, solutions);
@@ -218,6 +224,27 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
     }
   }
 
+  if (phase_ == Phase::SpiralSearch) {
+    // The search's height drifts with the surface's tilt and the preload's grasp compression; a
+    // dip is a sudden sink below that running height.
+    if (std::isnan(spiral_height_)) spiral_height_ = depth;
+    dipped_ = depth - spiral_height_ > params_.spiral_dip_depth_m;
+    if (!dipped_) {
+      spiral_height_ += (depth - spiral_height_) * std::min(1.0, dt_ / 0.3);
+      dip_since_ = -1.0;
+    } else if (dip_since_ < 0.0) {
+      dip_since_ = t;
+    }
+  }
+  // Not on lateral wall contact: a wall off the axis twists the tool whatever its yaw.
+  if (phase_ == Phase::Impedance || (phase_ == Phase::SpiralSearch && (dipped_ || yaw_slewing_))) {
+    // The moment about the TCP: the sensor sits a hand's length up the tool, where a lateral
+    // force alone reads as a large moment (about axes normal to the tool, not about v for an
+    // axial grasp; the transfer keeps it right for any grasp).
+    const Eigen::Vector3d p_world_sensor = s.T_world_tcp * p_tcp_sensor_;
+    complyYaw(torque + (p_world_sensor - p).cross(force));
+  }
+
   switch (phase_) {
     case Phase::LinearSearch:
       stepLinear(s, t, depth, axial_force);
@@ -232,8 +259,15 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
       stepImpedance(t, depth, axial_force, force);
       break;
     case Phase::Retract: {
-      const Eigen::Vector3d to_start = p_start_ - p_cmd_;
+      // Straight back out along the insertion axis first, then across to the start: a part still
+      // in the opening is not dragged sideways against its walls.
       const double step = params_.retract_speed_mps * dt_;
+      const double back = travel(p_cmd_);
+      if (back > 0.0) {
+        p_cmd_ -= v_ * std::min(back, step);
+        break;
+      }
+      const Eigen::Vector3d to_start = p_start_ - p_cmd_;
       if (to_start.norm() <= step) {
         p_cmd_ = p_start_;
         if ((p - p_start_).norm() < 0.0005 || t - phase_t0_ > 10.0) enter(Phase::Failed, t);
@@ -247,6 +281,82 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
   }
   if (finished()) return phase_ == Phase::Succeeded ? core::ArmCommand{} : core::ArmCommand::stop();
   return commandTo(p_cmd_, s);
+}
+
+namespace {
+constexpr double kYawSlewRadPerS = 0.25;
+constexpr double kPassReturnSpeed = 0.005;  // m/s, below the spiral's capped path speed
+}  // namespace
+
+void InsertionController::backOffIfWedged(double force_norm) {
+  // Wedged in the opening (a rim caught at a wrong yaw): lift out of it before the force limit,
+  // once per wedge (again only after the part has pressed back down to the contact force).
+  if (params_.spiral_backoff_force_n <= 0.0) return;
+  if (force_norm > params_.spiral_backoff_force_n && !backed_off_) {
+    spiral_axial_ -= params_.spiral_backoff_m;
+    backed_off_ = true;
+    ++result_.search_backoffs;
+  } else if (backed_off_ && force_norm < params_.spiral_backoff_force_n * 0.5) {
+    backed_off_ = false;
+  }
+}
+
+void InsertionController::glideStep(const Eigen::Vector3d& pass_start, double axial_force) {
+  // In the plane through the start pose: the glide is lateral, the preload's admittance axial.
+  const double height = v_.dot(pass_start - p_start_);
+  const Eigen::Vector3d target = pass_start - v_ * height;
+  const Eigen::Vector3d d = target - transition_point_;
+  const double step = kPassReturnSpeed * dt_;
+  transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(transition_point_ + d.normalized() * step);
+  if (transition_point_ == target && !yaw_slewing_) pass_transition_ = false;
+  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
+  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  p_cmd_ = transition_point_ + v_ * (height + spiral_axial_);
+}
+
+std::string InsertionController::passesText() const {
+  return " (" + std::to_string(result_.search_passes) + (result_.search_passes == 1 ? " pass)" : " passes)");
+}
+
+bool InsertionController::nextYawPass() {
+  // Angles 0, +step, -step, +2 step, ...: pass k (from 0) turns to ceil(k/2) steps, signed.
+  const int k = result_.search_passes;
+  const double angle = std::ceil(k / 2.0) * params_.spiral_yaw_step_rad * (k % 2 == 1 ? 1.0 : -1.0);
+  if (params_.spiral_yaw_search_rad <= 0.0 || params_.spiral_yaw_step_rad <= 0.0 ||
+      std::abs(angle) > params_.spiral_yaw_search_rad + 1e-12)
+    return false;
+  ++result_.search_passes;
+  // A fresh pass from the centre: what the admittance learnt belonged to the last angle. The
+  // command glides there from where it is.
+  transition_point_ = p_cmd_ - v_ * v_.dot(p_cmd_ - p_start_);
+  pass_transition_ = true;
+  spiral_lateral_.setZero();
+  yaw_slew_target_ = angle;
+  yaw_slewing_ = true;
+  return true;
+}
+
+void InsertionController::complyYaw(const Eigen::Vector3d& torque_world_at_tcp) {
+  if (yaw_slewing_) {
+    // Turning to the yaw search's next angle, pressed lightly on the face: slow enough for the
+    // servo (a wrist joint moves about as fast as this).
+    const double step = kYawSlewRadPerS * dt_;
+    const double diff = yaw_slew_target_ - yaw_cmd_;
+    yaw_cmd_ = std::abs(diff) <= step ? yaw_slew_target_ : yaw_cmd_ + std::copysign(step, diff);
+    yaw_slewing_ = yaw_cmd_ != yaw_slew_target_;
+    result_.final_yaw_rad = yaw_cmd_;
+    return;
+  }
+  if (params_.yaw_admittance_radps_per_nm <= 0.0) return;
+  const double tau = torque_world_at_tcp.dot(v_);
+  const double beyond =
+      std::abs(tau) > params_.yaw_dead_band_nm ? tau - std::copysign(params_.yaw_dead_band_nm, tau) : 0.0;
+  // The sensor reads the environment's moment on the tool: turning with it relieves it.
+  // The compliance turns at most yaw_max_rad away from the search's current angle.
+  const double centre = yaw_slew_target_;
+  yaw_cmd_ = std::clamp(yaw_cmd_ + params_.yaw_admittance_radps_per_nm * beyond * dt_, centre - params_.yaw_max_rad,
+                        centre + params_.yaw_max_rad);
+  result_.final_yaw_rad = yaw_cmd_;
 }
 
 void InsertionController::stepLinear(const core::ArmState& s, double t, double depth, double axial_force) {
@@ -268,6 +378,11 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     spiral_index_ = 0;
     spiral_clock_ = 0.0;
     spiral_axial_ = 0.0;
+    result_.search_passes = 1;
+    backed_off_ = false;
+    spiral_height_ = std::numeric_limits<double>::quiet_NaN();
+    dip_since_ = -1.0;
+    dipped_ = false;
     spiral_lateral_.setZero();
     guided_centre_ = p_cmd_;
     guided_u_ = planeStartDirection(v_);
@@ -307,17 +422,27 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
 void InsertionController::stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
   // Found only when the force has gone and the peg has sunk: the grasp's compliance alone lets the
   // TCP creep past the contact height while the peg is still on the surface.
-  if (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) {
+  if ((axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) ||
+      (params_.hole_found_depth_m > 0.0 && depth > params_.hole_found_depth_m)) {
     result_.spiral_radius_at_find_m = spiral_->radius(spiral_index_);
     enterImpedance(t, depth);
     return;
   }
   if (spiral_->radius(spiral_index_ + 1) > params_.spiral_max_radius_m) {
-    abort(AbortReason::HoleNotFound, "spiral reached its maximum radius without finding the hole", t);
+    if (nextYawPass()) {
+      spiral_index_ = 0;
+      spiral_clock_ = 0.0;
+      return;
+    }
+    abort(AbortReason::HoleNotFound, "spiral reached its maximum radius without finding the hole" + passesText(), t);
     return;
   }
   if (t - phase_t0_ > params_.spiral_timeout_s) {
     abort(AbortReason::PhaseTimeout, "spiral search timed out", t);
+    return;
+  }
+  if (pass_transition_) {
+    glideStep(spiral_->point(0), axial_force);
     return;
   }
   // Time for the segment from point i to i+1: the step time, or longer where the path-speed cap asks.
@@ -332,7 +457,9 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
       params_.spiral_edge_ratio > 0.0 ? params_.spiral_edge_ratio * std::max(axial_force, 0.0) : 0.0;
   const bool on_edge = params_.spiral_edge_ratio > 0.0 &&
                        lateral_force.norm() > std::max(params_.spiral_lateral_dead_band_n, edge_bound);
-  if (axial_force >= params_.spiral_release_force_n) spiral_clock_ += on_edge ? 0.2 * dt_ : dt_;
+  // In a dip the reference waits (up to spiral_dip_hold_s) while the chamfer centres the part.
+  const bool dip_hold = params_.spiral_dip_hold_s > 0.0 && dipped_ && t - dip_since_ < params_.spiral_dip_hold_s;
+  if (axial_force >= params_.spiral_release_force_n && !dip_hold) spiral_clock_ += on_edge ? 0.2 * dt_ : dt_;
   while (spiral_clock_ >= step_time(spiral_index_)) {
     spiral_clock_ -= step_time(spiral_index_);
     ++spiral_index_;
@@ -341,25 +468,41 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
   const double a = spiral_clock_ / step_time(spiral_index_);
   const Eigen::Vector3d lateral = (1.0 - a) * spiral_->point(spiral_index_) + a * spiral_->point(spiral_index_ + 1);
   // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
+  backOffIfWedged(force.norm());
   spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
   spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
   spiral_lateral_ += params_.spiral_lateral_admittance_mps_per_n *
-                     deadBand(lateral_force, std::max(params_.spiral_lateral_dead_band_n, edge_bound)) * dt_;
+                     deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
+                                                      : std::max(params_.spiral_lateral_dead_band_n, edge_bound)) *
+                     dt_;
+  // The admittance may carry the part anywhere within the search radius, not beyond it.
+  if (spiral_lateral_.norm() > params_.spiral_max_radius_m)
+    spiral_lateral_ *= params_.spiral_max_radius_m / spiral_lateral_.norm();
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 
 void InsertionController::stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
-  if (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) {
+  if ((axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) ||
+      (params_.hole_found_depth_m > 0.0 && depth > params_.hole_found_depth_m)) {
     result_.spiral_radius_at_find_m = guided_radius_;
     enterImpedance(t, depth);
     return;
   }
   if (guided_radius_ > params_.spiral_max_radius_m) {
-    abort(AbortReason::HoleNotFound, "search reached its maximum radius without finding the hole", t);
+    if (nextYawPass()) {
+      guided_theta_ = 0.0;
+      guided_radius_ = 0.0;
+      return;
+    }
+    abort(AbortReason::HoleNotFound, "search reached its maximum radius without finding the hole" + passesText(), t);
     return;
   }
   if (t - phase_t0_ > params_.spiral_timeout_s) {
     abort(AbortReason::PhaseTimeout, "search timed out", t);
+    return;
+  }
+  if (pass_transition_) {
+    glideStep(guided_centre_ + params_.spiral_start_radius_m * guided_u_, axial_force);
     return;
   }
   const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
@@ -371,7 +514,8 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   // the contact normal leans over: an edge or a chamfer, the side of the hole.
   const double friction_bound = params_.guided_edge_ratio * std::max(axial_force, 0.0);
   const bool caught = lateral_force.norm() > std::max(params_.guided_stall_force_n, friction_bound);
-  if (axial_force >= params_.spiral_release_force_n) {
+  const bool dip_hold = params_.spiral_dip_hold_s > 0.0 && dipped_ && t - dip_since_ < params_.spiral_dip_hold_s;
+  if (axial_force >= params_.spiral_release_force_n && !dip_hold) {
     // Archimedean spiral r = r0 + p θ / 2π followed at a constant path speed: dθ = ds / sqrt(r² + (p/2π)²).
     const double b = params_.guided_pitch_m / (2.0 * M_PI);
     const double ds = params_.guided_search_speed_mps * dt_ * (caught ? 0.2 : 1.0);
@@ -380,6 +524,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
     guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
   }
   const Eigen::Vector3d lateral = guided_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+  backOffIfWedged(force.norm());
   spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
   spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
   // Wrench guidance: a part caught on the hole's edge is pushed by the wall towards the hole; the
@@ -387,7 +532,9 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   // Only the part of the lateral force that friction cannot explain is followed: friction drags
   // against the motion and following it would only slow the search.
   spiral_lateral_ += params_.guided_lateral_admittance_mps_per_n *
-                     deadBand(lateral_force, std::max(params_.spiral_lateral_dead_band_n, friction_bound)) * dt_;
+                     deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
+                                                      : std::max(params_.spiral_lateral_dead_band_n, friction_bound)) *
+                     dt_;
   // The admittance may carry the part anywhere inside the search radius (the wall's push is the
   // best hint there is), but not beyond it.
   const double max_offset = params_.spiral_max_radius_m;
@@ -424,6 +571,27 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
         p_cmd_ - guided_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
     enter(Phase::SpiralSearch, t);
     return;
+  }
+  if (!guided() && spiral_ != nullptr && params_.spiral_resume_time_s > 0.0 &&
+      t - seat_since_ >= params_.spiral_resume_time_s &&
+      depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
+      guided_resumes_ < 5) {
+    // The spiral takes over at its current point, its offsets set to where the insertion left
+    // the command (no jump); the running height starts again from here.
+    const Eigen::Vector3d ref = spiral_->point(spiral_index_);
+    const double axial = (p_cmd_ - ref).dot(v_);
+    const Eigen::Vector3d lateral = p_cmd_ - ref - axial * v_;
+    // Only where the search may go on without a jump (its admittance offset stays in the radius).
+    if (lateral.norm() <= params_.spiral_max_radius_m) {
+      ++guided_resumes_;
+      spiral_clock_ = 0.0;
+      spiral_axial_ = axial;
+      spiral_lateral_ = lateral;
+      spiral_height_ = std::numeric_limits<double>::quiet_NaN();
+      dip_since_ = -1.0;
+      enter(Phase::SpiralSearch, t);
+      return;
+    }
   }
   if (t - phase_t0_ > params_.impedance_timeout_s) {
     abort(AbortReason::Jammed, "impedance phase timed out short of full depth", t);

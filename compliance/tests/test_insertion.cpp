@@ -36,6 +36,9 @@ class ScriptedArm {
   const ArmState& state() const { return state_; }
   ArmState& mutableState() { return state_; }
   void setWrench(WrenchFn f) { wrench_ = std::move(f); }
+  // World torque on the tool about the TCP (the scripted sensor sits at the TCP).
+  using TorqueFn = std::function<Eigen::Vector3d(const Pose& T_world_tcp)>;
+  void setTorque(TorqueFn f) { torque_ = std::move(f); }
   void setSensorRotation(const Eigen::Matrix3d& R_tcp_sensor) { R_tcp_sensor_ = R_tcp_sensor; }
 
   void apply(const ArmCommand& c) {
@@ -60,12 +63,14 @@ class ScriptedArm {
     const Eigen::Vector3d f_world = wrench_ ? wrench_(state_.T_world_tcp.translation()) : Eigen::Vector3d::Zero();
     const Eigen::Matrix3d R_world_sensor = state_.T_world_tcp.linear() * R_tcp_sensor_;
     state_.wrench_sensor.head<3>() = R_world_sensor.transpose() * f_world;
-    state_.wrench_sensor.tail<3>().setZero();
+    state_.wrench_sensor.tail<3>() =
+        torque_ ? Eigen::Vector3d(R_world_sensor.transpose() * torque_(state_.T_world_tcp)) : Eigen::Vector3d::Zero();
   }
 
   core::ArmKinematics kin_;
   ArmState state_;
   WrenchFn wrench_;
+  TorqueFn torque_;
   Eigen::Matrix3d R_tcp_sensor_ = Eigen::Matrix3d::Identity();
   long cycles_ = 0;
 };
@@ -384,6 +389,285 @@ TEST(InsertionGuided, HoleBeyondTheSearchRadiusFailsCleanlyAndRetracts) {
   EXPECT_LT(c.result().peak_force_n, params.force_limit_n);
   EXPECT_LT((arm.state().T_world_tcp.translation() - start).norm(), 0.0005) << "retracted to the start pose";
   EXPECT_GT(c.result().retract_time_s, 0.0);
+}
+
+// The tool's turn about v = -z since `R_start` (positive: counter-clockwise seen along v).
+double yawAboutV(const Pose& T_world_tcp, const Eigen::Matrix3d& R_start) {
+  const Eigen::AngleAxisd aa(T_world_tcp.linear() * R_start.transpose());
+  return aa.angle() * aa.axis().dot(Eigen::Vector3d(0, 0, -1));
+}
+
+// A hole turned by `hole_yaw` about v whose walls, once the peg is in (below the surface), twist
+// the tool towards that yaw with `k` N·m/rad.
+struct YawedHole {
+  double hole_yaw = 0.0, k = 2.0;
+  double surface_z = 0.0;
+  Eigen::Matrix3d R_start = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d operator()(const Pose& T) const {
+    if (T.translation().z() > surface_z) return Eigen::Vector3d::Zero();
+    return Eigen::Vector3d(0, 0, -1) * k * (hole_yaw - yawAboutV(T, R_start));
+  }
+};
+
+// A hole right under the start whose fit is tight from 3 to 7 mm in (10 N of sliding resistance,
+// above the contact threshold): the linear search meets it below the surface and the insertion
+// pushes through it for a couple of seconds; the bottom is kDepth in.
+ScriptedArm::WrenchFn tightHole(const Eigen::Vector3d& start) {
+  return [=](const Eigen::Vector3d& p) {
+    const double in = start.z() - kApproach - p.z();
+    if (in >= kDepth) return Eigen::Vector3d(0, 0, 2e4 * (in - kDepth));
+    return Eigen::Vector3d(0, 0, in > 0.003 && in < 0.007 ? 10.0 : 0.0);
+  };
+}
+
+TEST(InsertionYaw, ComplianceTurnsTheToolWithTheWallsTwistAndIsOffByDefault) {
+  for (const double admittance : {0.0, 1.0}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    YawedHole hole;
+    hole.hole_yaw = 0.026;  // 1.5 deg
+    hole.surface_z = start.z() - kApproach;
+    hole.R_start = arm.state().T_world_tcp.linear();
+    arm.setWrench(tightHole(start));
+    arm.setTorque(hole);
+    InsertionParameters params;
+    params.yaw_admittance_radps_per_nm = admittance;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    while (!c.finished() && arm.cycles() < 20000) arm.apply(c.step(arm.state()));
+    ASSERT_TRUE(c.result().success) << abortReasonName(c.result().reason);
+    const double yaw = yawAboutV(arm.state().T_world_tcp, hole.R_start);
+    if (admittance == 0.0) {
+      EXPECT_NEAR(yaw, 0.0, 1e-9) << "the paper's insertion holds the orientation";
+      EXPECT_EQ(c.result().final_yaw_rad, 0.0);
+    } else {
+      // Turns until the twist is inside the dead band: k (yaw_hole - yaw) <= dead band.
+      EXPECT_NEAR(yaw, hole.hole_yaw - params.yaw_dead_band_nm / hole.k, 0.002);
+      EXPECT_NEAR(c.result().final_yaw_rad, yaw, 1e-4) << "the last command, one cycle ahead of the arm";
+    }
+  }
+}
+
+TEST(InsertionYaw, TurnStopsAtItsLimit) {
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  YawedHole hole;
+  hole.hole_yaw = 0.3;
+  hole.surface_z = start.z() - kApproach;
+  hole.R_start = arm.state().T_world_tcp.linear();
+  arm.setWrench(tightHole(start));
+  arm.setTorque(hole);
+  InsertionParameters params;
+  params.yaw_admittance_radps_per_nm = 5.0;
+  params.yaw_max_rad = 0.04;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  c.start(arm.state());
+  double most = 0.0;
+  while (!c.finished() && arm.cycles() < 20000) {
+    arm.apply(c.step(arm.state()));
+    most = std::max(most, std::abs(yawAboutV(arm.state().T_world_tcp, hole.R_start)));
+  }
+  EXPECT_NEAR(most, 0.04, 1e-6);
+}
+
+TEST(InsertionYaw, SearchOverAFlatFaceDoesNotTurn) {
+  // Friction twists the tool while it slides over the face; the turn waits for a dip, which a
+  // flat face never gives, so the search ends without a turn.
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  arm.setWrench(surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.008, 0.0), 0.0004));
+  arm.setTorque([&](const Pose& T) {
+    return T.translation().z() < start.z() - kApproach ? Eigen::Vector3d(0, 0, -0.2) : Eigen::Vector3d::Zero();
+  });
+  InsertionParameters params;
+  params.yaw_admittance_radps_per_nm = 1.0;
+  params.spiral_max_radius_m = 0.002;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  const Eigen::Matrix3d R_start = arm.state().T_world_tcp.linear();
+  c.start(arm.state());
+  while (!c.finished() && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+  EXPECT_EQ(c.result().reason, AbortReason::HoleNotFound);
+  EXPECT_NEAR(yawAboutV(arm.state().T_world_tcp, R_start), 0.0, 1e-9);
+}
+
+// A conical dimple (no hole) `depth` deep and `radius` wide at `centre`: its wall pushes the tool
+// towards the centre as hard as it pushes it up (45 degrees).
+ScriptedArm::WrenchFn surfaceWithDimple(const Eigen::Vector3d& start, const Eigen::Vector2d& centre, double radius,
+                                        double depth) {
+  return [=](const Eigen::Vector3d& p) {
+    const Eigen::Vector2d d = p.head<2>() - centre;
+    const double sink = d.norm() < radius ? std::min(depth, radius - d.norm()) : 0.0;
+    const double surface_z = start.z() - kApproach - sink;
+    const double penetration = surface_z - p.z();
+    if (penetration <= 0) return Eigen::Vector3d(Eigen::Vector3d::Zero());
+    Eigen::Vector3d f(0, 0, 2e4 * penetration);
+    if (sink > 0.0 && sink < depth && d.norm() > 1e-9) f.head<2>() = -2e4 * penetration * d.normalized();
+    return f;
+  };
+}
+
+TEST(InsertionDip, HoldWaitsInTheDipThenResumes) {
+  // The spiral passes over a dimple: with the dip hold the reference waits there for the hold
+  // time (a chamfer would centre the part meanwhile), then the search goes on; without it, the
+  // spiral never waits more than a few cycles on one point.
+  auto longest_wait = [](double hold_s, AbortReason& reason) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    arm.setWrench(surfaceWithDimple(start, start.head<2>() + Eigen::Vector2d(0.0015, 0.0), 0.0005, 0.00035));
+    InsertionParameters params;
+    params.spiral_dip_hold_s = hold_s;
+    params.spiral_max_radius_m = 0.003;
+    params.spiral_step_time_s = 0.1;  // the paper's robot's pace: slow enough to sink into the dimple
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    long longest = 0, run = 0, index = -1;
+    while (!c.finished() && arm.cycles() < 50000) {
+      arm.apply(c.step(arm.state()));
+      if (c.phase() != Phase::SpiralSearch) continue;
+      run = c.spiralIndex() == index ? run + 1 : 0;
+      index = c.spiralIndex();
+      longest = std::max(longest, run);
+    }
+    reason = c.result().reason;
+    return longest;
+  };
+  AbortReason with_hold = AbortReason::None, without = AbortReason::None;
+  EXPECT_GE(longest_wait(0.5, with_hold), static_cast<long>(0.45 / ScriptedArm::kPeriod));
+  EXPECT_EQ(with_hold, AbortReason::HoleNotFound) << "the hold ends and the search goes on to its radius";
+  EXPECT_LT(longest_wait(0.0, without), static_cast<long>(0.2 / ScriptedArm::kPeriod));
+  EXPECT_EQ(without, AbortReason::HoleNotFound);
+}
+
+TEST(Insertion, LateralAdmittanceStaysInsideTheSearchRadius) {
+  // A steady sideways push (a wall the search keeps meeting) cannot carry the search further than
+  // its radius from where it began.
+  ScriptedArm arm;
+  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+  auto surface = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.05, 0.0), 0.0004);
+  arm.setWrench([&](const Eigen::Vector3d& p) {
+    Eigen::Vector3d f = surface(p);
+    if (f.z() > 0) f.x() = -6.0;
+    return f;
+  });
+  InsertionParameters params;
+  params.spiral_max_radius_m = 0.002;
+  params.spiral_timeout_s = 5.0;
+  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+  c.start(arm.state());
+  double farthest = 0.0;
+  while (!c.finished() && arm.cycles() < 50000) {
+    arm.apply(c.step(arm.state()));
+    if (c.phase() == Phase::SpiralSearch)
+      farthest = std::max(farthest, (arm.state().T_world_tcp.translation() - start).head<2>().norm());
+  }
+  EXPECT_LE(farthest, 2 * params.spiral_max_radius_m + 1e-4);
+}
+
+TEST(InsertionYaw, YawSearchTurnsToTheNextAngleAfterAFailedPass) {
+  // A hole that only takes the part within 0.5 deg of +1.3 deg: the first pass (start orientation)
+  // misses it, the second, turned one step, finds it. The turn and the return to the spiral's
+  // start are gradual (no joint moves more than 0.01 rad a cycle); without the yaw search the
+  // search ends after one pass.
+  for (const double search : {0.0, 0.035}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    const Eigen::Matrix3d R_start = arm.state().T_world_tcp.linear();
+    const auto flat = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.0008, 0.0), 0.0004);
+    const auto blocked = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.05, 0.0), 0.0004);
+    arm.setWrench([&](const Eigen::Vector3d& p) {
+      const bool aligned = std::abs(yawAboutV(arm.state().T_world_tcp, R_start) - 0.023) < 0.009;
+      return aligned ? flat(p) : blocked(p);
+    });
+    InsertionParameters params;
+    params.spiral_max_radius_m = 0.0015;
+    params.spiral_yaw_search_rad = search;
+    params.spiral_yaw_step_rad = 0.023;
+    params.spiral_timeout_s = 60.0;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    double largest_joint_step = 0.0;
+    while (!c.finished() && arm.cycles() < 50000) {
+      const Joint6 before = arm.state().q;
+      arm.apply(c.step(arm.state()));
+      if (c.phase() == Phase::SpiralSearch)
+        largest_joint_step = std::max(largest_joint_step, (arm.state().q - before).cwiseAbs().maxCoeff());
+    }
+    if (search == 0.0) {
+      EXPECT_EQ(c.result().reason, AbortReason::HoleNotFound);
+      EXPECT_EQ(c.result().search_passes, 1);
+      EXPECT_NE(c.result().message.find("1 pass"), std::string::npos) << c.result().message;
+    } else {
+      ASSERT_TRUE(c.result().success) << abortReasonName(c.result().reason) << ": " << c.result().message;
+      EXPECT_EQ(c.result().search_passes, 2);
+      EXPECT_NEAR(yawAboutV(arm.state().T_world_tcp, R_start), 0.023, 0.002);
+      EXPECT_LT(largest_joint_step, 0.01);
+    }
+  }
+}
+
+TEST(Insertion, DeepSinkCountsAsFoundWhateverTheForce) {
+  // Tight pegs carry the search's preload as friction: the force never falls below the release
+  // threshold. Sunk beyond hole_found_depth_m the search ends found; without it, it goes on.
+  for (const double found_depth : {0.0, 0.0008}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    const Eigen::Vector2d hole = start.head<2>() + Eigen::Vector2d(0.0008, 0.0);
+    arm.setWrench([=](const Eigen::Vector3d& p) {
+      const double entry = start.z() - kApproach;
+      const bool over = (p.head<2>() - hole).norm() < 0.0004;
+      if (!over) return Eigen::Vector3d(0, 0, p.z() < entry ? 2e4 * (entry - p.z()) : 0.0);
+      if (entry - p.z() >= kDepth) return Eigen::Vector3d(0, 0, 2e4 * (entry - p.z() - kDepth));
+      return Eigen::Vector3d(0, 0, p.z() < entry ? 6.0 : 0.0);  // friction in the hole, above the release force
+    });
+    InsertionParameters params;
+    params.hole_found_depth_m = found_depth;
+    params.spiral_dip_hold_s = 3.0;   // the search waits over the hole while the part sinks
+    params.spiral_step_time_s = 0.1;  // the paper's robot's pace: over the hole long enough to dip
+    params.spiral_max_radius_m = 0.0015;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    while (c.phase() == Phase::LinearSearch) arm.apply(c.step(arm.state()));
+    while (c.phase() == Phase::SpiralSearch && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+    if (found_depth > 0.0)
+      EXPECT_EQ(c.phase(), Phase::Impedance);
+    else
+      EXPECT_NE(c.phase(), Phase::Impedance) << "never found by the force criterion";
+  }
+}
+
+TEST(Insertion, FalseFindResumesTheSpiral) {
+  // A 1.2 mm deep pocket on the way (the part drops in and the force goes: a find) before the
+  // real hole: the insertion stalls on the pocket's floor near the surface. With the resume the
+  // spiral goes on from where it was and finds the hole; without it the insertion times out.
+  for (const double resume_s : {0.0, 0.5}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    // The pocket under the spiral's first points, the hole further out on the other side.
+    const Eigen::Vector2d u = planeStartDirection(Eigen::Vector3d(0, 0, -1)).head<2>();
+    const Eigen::Vector2d pocket = start.head<2>() + 0.0005 * u;
+    const Eigen::Vector2d hole = start.head<2>() - 0.0018 * u;
+    arm.setWrench([=](const Eigen::Vector3d& p) {
+      double floor_z = start.z() - kApproach;
+      if ((p.head<2>() - pocket).norm() < 0.0004) floor_z -= 0.0012;
+      if ((p.head<2>() - hole).norm() < 0.0004) floor_z -= kDepth;
+      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+    });
+    InsertionParameters params;
+    params.spiral_resume_time_s = resume_s;
+    params.impedance_timeout_s = 3.0;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    while (!c.finished() && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+    if (resume_s == 0.0) {
+      EXPECT_EQ(c.result().reason, AbortReason::Jammed)
+          << c.result().message << " success " << c.result().success << " depth " << c.result().final_depth_m
+          << " radius at find " << c.result().spiral_radius_at_find_m << " spiral " << c.result().phase_time_s[1];
+    } else {
+      ASSERT_TRUE(c.result().success) << abortReasonName(c.result().reason) << ": " << c.result().message;
+      const Eigen::Vector3d end = arm.state().T_world_tcp.translation();
+      EXPECT_LT((end.head<2>() - hole).norm(), 0.0004) << "in the real hole";
+    }
+  }
 }
 
 }  // namespace

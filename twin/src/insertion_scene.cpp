@@ -155,14 +155,47 @@ InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::As
     throw std::invalid_argument("assembly '" + a.name + "': mating part body is " +
                                 std::to_string(t.grasp_width_m * 1e3) + " mm wide, more than the jaw takes");
   }
+  // Pads as far forward as they can go: 1 mm behind the mating face, and 1.5 mm clear of the
+  // counterpart when fully inserted (a plug whose body enters a recess is held behind it), with
+  // the palm clear of the part's back (the rule of the twin's assembly tests and the planner's
+  // hand clearance).
   const core::Link& finger = desc.model->link("left_finger_link");
-  const double finger_half = finger.collisions.empty() ? 0.025 : 0.5 * finger.collisions.front().box_size.z();
+  const double finger_tip = finger.collisions.empty() ? 0.025
+                                                      : 0.5 * finger.collisions.front().box_size.z() +
+                                                            finger.collisions.front().T_link_geometry.translation().z();
+  double counter_front = std::numeric_limits<double>::infinity();  // nearest counterpart point ahead of the hand
+  const Pose T_mating_assembly = a.T_assembly_mating.inverse();
+  const double reach = 0.015;  // finger thickness and jaw travel around the gripped body
+  for (const Eigen::Vector3d& q : a.assembly.mesh.vertices) {
+    const Eigen::Vector3d p = T_mating_assembly * q;
+    const Eigen::Vector3d c(ex.dot(p), ey.dot(p), ez.dot(p));
+    if (c.x() < lo.x() - reach || c.x() > hi.x() + reach || c.y() < lo.y() - reach || c.y() > hi.y() + reach) continue;
+    counter_front = std::min(counter_front, c.z());
+  }
+  double tip_front = std::min(face - 0.001, counter_front - 0.0015);
+  double palm_gap = 0.0;
+  for (const auto& j : desc.model->joints()) {
+    if (j.name != desc.finger_joint) continue;
+    const core::Link& base = desc.model->links()[static_cast<size_t>(j.parent_link)];
+    double bottom = -std::numeric_limits<double>::infinity();
+    for (const auto& c : base.collisions)
+      bottom = std::max(bottom, c.T_link_geometry.translation().z() + 0.5 * c.box_size.z());
+    palm_gap = j.T_parent_joint.translation().z() - bottom;
+  }
+  // The palm sits palm_gap behind the TCP: it must stay 1 mm behind the part's back.
+  if (palm_gap > 0.0) tip_front = std::max(tip_front, lo.z() - palm_gap + 0.001 + finger_tip);
+  if (tip_front > std::min(face - 0.001, counter_front - 0.0015) + 1e-9 || tip_front - lo.z() < 0.003) {
+    throw std::invalid_argument("assembly '" + a.name + "': no axial grasp keeps the fingers " +
+                                "clear of the counterpart (" + std::to_string((face - counter_front) * 1e3) +
+                                " mm of the mating body enters it, " + std::to_string((face - lo.z()) * 1e3) +
+                                " mm of body behind the face)");
+  }
   Pose T = Pose::Identity();
   T.linear().col(0) = closing.cross(ez);
   T.linear().col(1) = closing;
   T.linear().col(2) = ez;
   const Eigen::Vector2d centre = 0.5 * (lo.head<2>() + hi.head<2>());
-  T.translation() = ex * centre.x() + ey * centre.y() + ez * (face - finger_half - 0.001);
+  T.translation() = ex * centre.x() + ey * centre.y() + ez * (tip_front - finger_tip);
   t.T_mating_tcp = T;
   return t;
 }

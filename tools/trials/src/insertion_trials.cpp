@@ -45,6 +45,40 @@ TrialSample sampleTrial(const TrialErrorModel& m, std::uint64_t seed) {
   return s;
 }
 
+void setTrialError(TrialErrorModel& m, const std::string& name, const std::string& value) {
+  double v = 0.0;
+  try {
+    size_t used = 0;
+    v = std::stod(value, &used);
+    if (used != value.size()) throw std::invalid_argument("trailing characters");
+  } catch (const std::exception&) {
+    throw std::invalid_argument(name + ": '" + value + "' is not a number");
+  }
+  if (!std::isfinite(v) || v < 0.0) throw std::invalid_argument(name + ": must be finite and >= 0, got " + value);
+  const double deg = M_PI / 180.0;
+  if (name == "hole_sigma_mm") {
+    m.hole_position_sigma_m = v * 1e-3;
+  } else if (name == "hole_max_mm") {
+    if (v <= 0.0) throw std::invalid_argument(name + ": must be > 0 (the truncation radius), got " + value);
+    m.hole_position_max_m = v * 1e-3;
+  } else if (name == "yaw_max_deg") {
+    if (v > 45.0) throw std::invalid_argument(name + ": at most 45, got " + value);
+    m.hole_yaw_max_rad = v * deg;
+  } else if (name == "tilt_max_deg") {
+    if (v > 45.0) throw std::invalid_argument(name + ": at most 45, got " + value);
+    m.hole_tilt_max_rad = v * deg;
+  } else if (name == "grasp_offset_max_mm") {
+    m.grasp_offset_max_m = v * 1e-3;
+  } else if (name == "friction_min" || name == "friction_max") {
+    if (v > 2.0) throw std::invalid_argument(name + ": at most 2, got " + value);
+    (name == "friction_min" ? m.friction_min : m.friction_max) = v;
+  } else {
+    throw std::invalid_argument("unknown error name '" + name +
+                                "' (known: hole_sigma_mm, hole_max_mm, yaw_max_deg, tilt_max_deg, "
+                                "grasp_offset_max_mm, friction_min, friction_max)");
+  }
+}
+
 TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTask& task, const TrialOptions& options,
                       std::uint64_t seed) {
   TrialOutcome out;
@@ -78,7 +112,11 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
   compliance::InsertionController controller(desc.kinematics(), T_tcp_sensor, options.params, goal,
                                              twin.controlPeriod());
   controller.start(twin.read(arm));
-  const int max_cycles = static_cast<int>(options.time_limit_s / twin.controlPeriod());
+  const compliance::InsertionParameters& ip = options.params;
+  const double time_limit_s = options.time_limit_s > 0.0
+                                  ? options.time_limit_s
+                                  : ip.linear_timeout_s + ip.spiral_timeout_s + ip.impedance_timeout_s + 15.0;
+  const int max_cycles = static_cast<int>(time_limit_s / twin.controlPeriod());
   for (int i = 0; i < max_cycles && !controller.finished(); ++i) {
     const core::ArmCommand cmd = controller.step(twin.read(arm));
     const core::WriteResult r = twin.write(arm, cmd);
@@ -89,6 +127,13 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
     twin.waitForNextCycle();
   }
   for (int i = 0; i < static_cast<int>(0.1 / twin.controlPeriod()); ++i) twin.waitForNextCycle();
+  out.held_fit_excess_m = twin::insertionTruth(twin, task, scene).fit_excess_m;
+  if (options.release_before_check && controller.result().success) {
+    // Let go, as the cell does once the part is in: what stays in the fit without the hand's push
+    // is the assembly. The hand holds still while the jaw opens 2 mm past the part.
+    core::driveGripper(twin, arm, {std::min(task.grasp_width_m + 0.004, desc.jaw_max_width), 0.05, 20.0}, 1.0);
+    for (int i = 0; i < static_cast<int>(0.2 / twin.controlPeriod()); ++i) twin.waitForNextCycle();
+  }
 
   out.controller = controller.result();
   if (options.keep_trace) out.trace = controller.trace();
@@ -202,6 +247,10 @@ std::string summaryToJson(const std::string& task, const std::string& strategy, 
          {"success", o.success},
          {"failure", o.failure},
          {"hole_offset_mm", {o.sample.scene.hole_offset_m.x() * 1e3, o.sample.scene.hole_offset_m.y() * 1e3}},
+         {"hole_yaw_deg", o.sample.scene.hole_yaw_rad * 180.0 / M_PI},
+         {"hole_tilt_deg",
+          {o.sample.scene.hole_tilt_rad.x() * 180.0 / M_PI, o.sample.scene.hole_tilt_rad.y() * 180.0 / M_PI}},
+         {"grasp_offset_mm", {o.sample.scene.grasp_offset_m.x() * 1e3, o.sample.scene.grasp_offset_m.y() * 1e3}},
          {"friction", o.sample.friction},
          {"time_s",
           {{"linear", o.controller.phase_time_s[0]},
@@ -213,6 +262,8 @@ std::string summaryToJson(const std::string& task, const std::string& strategy, 
          {"true_depth_short_mm", o.true_depth_short_m * 1e3},
          {"true_lateral_error_mm", o.true_lateral_error_m * 1e3},
          {"true_fit_excess_mm", o.true_fit_excess_m * 1e3},
+         {"held_fit_excess_mm", o.held_fit_excess_m * 1e3},
+         {"yaw_turned_deg", o.controller.final_yaw_rad * 180.0 / M_PI},
          {"worst_fit", o.worst_fit},
          {"final_penetration_mm", o.final_penetration_m * 1e3},
          {"inserted_strict", o.inserted_strict},

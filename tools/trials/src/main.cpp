@@ -22,13 +22,19 @@ namespace {
 int usage(const std::string& why) {
   std::cerr << "twinsert-trials: " << why << "\n"
             << "usage: twinsert-trials --assembly NAME [--strategy paper|guided|paper,guided] [--trials N] [--seed S]\n"
-            << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--trace-csv FILE]\n"
+            << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--no-release] "
+               "[--trace-csv FILE]\n"
             << "                       [--params-file FILE | --no-params-file] [--hole-offset-mm X,Y]\n"
             << "                       [--param NAME=VALUE ...]   (insertion parameters, e.g. spiral_pitch_m=0.0004)\n"
+            << "                       [--error NAME=VALUE ...]   (the sampled error model, e.g. yaw_max_deg=0)\n"
             << "several strategies run on the same seeds and are compared side by side\n"
             << "--params-file defaults to assets/compliance/NAME.json when it exists; --param applies after it\n"
             << "--trace-csv writes the controller trace of the first trial (seed S); with several strategies\n"
             << "            one file each, the strategy's name before the extension\n"
+            << "--error names: hole_sigma_mm (1), hole_max_mm (3), yaw_max_deg (2), tilt_max_deg (1),\n"
+            << "               grasp_offset_max_mm (1), friction_min (0.3), friction_max (0.8)\n"
+            << "--no-release takes the ground truth with the part still in the hand (default: the gripper\n"
+            << "             opens after a successful insertion and the part settles first)\n"
             << "assemblies: square_peg and those under assets/parts\n";
   return 2;
 }
@@ -43,12 +49,17 @@ int main(int argc, char** argv) {
       {"--seed", "1"},
       {"--threads", std::to_string(std::max(1u, std::thread::hardware_concurrency()))},
       {"--cell", std::string(TWINSERT_ASSETS_DIR) + "/cells/dual_ur3.json"}};
-  bool noise = true, use_params_file = true;
+  bool noise = true, use_params_file = true, release = true;
   std::vector<std::pair<std::string, std::string>> overrides;
+  trials::TrialErrorModel error_model;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--no-noise") {
       noise = false;
+      continue;
+    }
+    if (a == "--no-release") {
+      release = false;
       continue;
     }
     if (a == "--no-params-file") {
@@ -62,6 +73,17 @@ int main(int argc, char** argv) {
       overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
       continue;
     }
+    if (a == "--error") {
+      const std::string kv = i + 1 < argc ? argv[++i] : "";
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0) return usage("--error takes NAME=VALUE, got '" + kv + "'");
+      try {
+        trials::setTrialError(error_model, kv.substr(0, eq), kv.substr(eq + 1));
+      } catch (const std::invalid_argument& e) {
+        return usage(std::string("--error ") + e.what());
+      }
+      continue;
+    }
     if (a == "--help" || a == "-h") return usage("runs seeded insertion trials on the twin") == 2 ? 0 : 0;
     if (a.rfind("--", 0) != 0 || i + 1 >= argc) return usage("unexpected argument '" + a + "'");
     if (a != "--assembly" && a != "--strategy" && a != "--trials" && a != "--seed" && a != "--json" &&
@@ -70,6 +92,9 @@ int main(int argc, char** argv) {
     opt[a] = argv[++i];
   }
   if (!opt.count("--assembly")) return usage("--assembly is required");
+  if (error_model.friction_min > error_model.friction_max)
+    return usage("--error friction_min (" + std::to_string(error_model.friction_min) + ") exceeds friction_max (" +
+                 std::to_string(error_model.friction_max) + ")");
   std::vector<std::string> strategies;
   for (size_t b = 0; b <= opt["--strategy"].size();) {
     const size_t e = std::min(opt["--strategy"].find(',', b), opt["--strategy"].size());
@@ -120,6 +145,8 @@ int main(int argc, char** argv) {
     std::vector<trials::Summary> summaries;
     for (const std::string& strategy : strategies) {
       trials::TrialOptions options;
+      options.errors = error_model;
+      options.release_before_check = release;
       options.errors.sensor_noise = noise;
       if (opt.count("--hole-offset-mm")) {
         // A fixed hole offset (in the plane normal to the insertion axis) instead of the sampled one.

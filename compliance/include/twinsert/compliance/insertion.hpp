@@ -47,6 +47,19 @@ struct InsertionParameters {
   // its pace and the lateral admittance follows the force beyond that bound, so the chamfer
   // centres the part instead of the spiral dragging it out. ≤ 0: off (the paper's spiral).
   double spiral_edge_ratio = 0.0;
+  // Dip: the part sinks spiral_dip_depth_m below the search's running height (a low-pass of the
+  // measured depth while not dipped): it is in a chamfer or on the opening's edge, short of the
+  // hole_found_drop_m that ends the search. With spiral_dip_hold_s > 0 the spiral reference waits
+  // there up to that long and the lateral admittance follows the whole lateral force beyond its
+  // dead band, so the chamfer centres the part instead of the spiral carrying it past (0: off,
+  // the paper's spiral). The dip also engages the yaw compliance.
+  double spiral_dip_depth_m = 0.00015;
+  double spiral_dip_hold_s = 0.0;
+  // Wedge back-off: a force beyond spiral_backoff_force_n while searching (below the force limit)
+  // lifts the part spiral_backoff_m along -v at once, so a rim caught in the opening is freed
+  // rather than loaded to the limit; the preload then brings it back down (0: off).
+  double spiral_backoff_force_n = 0.0;
+  double spiral_backoff_m = 0.0005;
   double spiral_max_radius_m = 0.004;
   double spiral_push_force_n = 8.0;             // axial preload held by admittance while searching
   double spiral_admittance_mps_per_n = 0.0004;  // axial velocity per newton of preload error
@@ -61,6 +74,14 @@ struct InsertionParameters {
   // comes back first.
   double spiral_release_force_n = 3.0;
   double hole_found_drop_m = 0.0005;
+  // Sunk this far below the contact height the part is in its hole whatever the force says: the
+  // walls of many tight pegs carry the preload as friction, so the force never falls (0: off).
+  double hole_found_depth_m = 0.0;
+  // False find: an insertion held without progress for spiral_resume_time_s more than
+  // seat_tolerance_m short of the nominal depth (the part dipped somewhere and stopped on an edge)
+  // goes back to the spiral where it left off, at most 5 times (the guided strategy's
+  // guided_resume_time_s, for the paper's spiral; 0: off, the paper).
+  double spiral_resume_time_s = 0.0;
   // Impedance phase. FACTS §2 lists m 10, c 50, k 100 from the authors' scripts; read in SI units
   // those give a free speed of F/(c + k dt) = 0.24 m/s at 12 N, so the defaults keep the law and
   // retune the gains: 6 mm/s at 12 N, and a light virtual mass so contact does not overshoot.
@@ -76,6 +97,23 @@ struct InsertionParameters {
   // depth counts from the first contact, which a chamfer can put up to its height early.
   double seat_tolerance_m = 0.002;
   double seat_time_s = 0.2;
+  // Yaw compliance, beyond the paper (whose search and insertion hold the orientation): in the
+  // search and insertion phases the tool turns about v by yaw_admittance_radps_per_nm per N·m of
+  // the measured torque about v at the TCP beyond yaw_dead_band_nm, at most yaw_max_rad from the
+  // start orientation. A wide or multi-pin part turned against its hole is twisted by the chamfers
+  // and walls; turning with that twist aligns it (the fit of a 12 mm wide plug with 0.1 mm
+  // clearance admits about 1° of yaw, the trial errors reach 2°). 0: orientation held (the paper).
+  // In the search the turn waits for a dip (below): sliding over a face, friction twists the tool
+  // too, and integrating that drifts the yaw away.
+  double yaw_admittance_radps_per_nm = 0.0;
+  double yaw_dead_band_nm = 0.01;
+  double yaw_max_rad = 0.06;
+  // Yaw search: a search that reaches its maximum radius starts again from its centre with the
+  // tool turned about v to the next angle of 0, +step, -step, +2 step, ... up to ±spiral_yaw_search_rad
+  // (a part with pegs far apart only dips into its chamfers within about a degree of the hole's
+  // yaw). 0: one pass at the start orientation (the paper).
+  double spiral_yaw_search_rad = 0.0;
+  double spiral_yaw_step_rad = 0.023;
   // Safety.
   double force_limit_n = 40.0;
   double torque_limit_nm = 6.0;
@@ -162,7 +200,10 @@ struct InsertionResult {
   double peak_force_n = 0.0;
   double peak_torque_nm = 0.0;
   double final_depth_m = 0.0;  // measured depth past the entry surface
+  double final_yaw_rad = 0.0;  // commanded turn about v from the start orientation (yaw compliance)
   double spiral_radius_at_find_m = 0.0;
+  int search_passes = 0;    // spiral passes run (more than one: the yaw search turned the tool)
+  int search_backoffs = 0;  // lifts off a wedge during the search
 };
 
 class InsertionController {
@@ -200,8 +241,12 @@ class InsertionController {
   void stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force);
   bool guided() const { return params_.strategy == Strategy::Guided; }
 
+  // Turns the commanded orientation with the torque about v (yaw compliance); no-op when off.
+  void complyYaw(const Eigen::Vector3d& torque_world_at_tcp);
+
   core::ArmKinematics kinematics_;
   Eigen::Matrix3d R_tcp_sensor_;
+  Eigen::Vector3d p_tcp_sensor_;
   InsertionParameters params_;
   InsertionGoal goal_;
   Eigen::Vector3d v_;
@@ -212,12 +257,29 @@ class InsertionController {
   double t0_ = 0.0, phase_t0_ = 0.0;
   Eigen::Vector3d p_start_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d R_start_ = Eigen::Matrix3d::Identity();
+  double yaw_cmd_ = 0.0;          // commanded turn about v from R_start_
+  double yaw_slew_target_ = 0.0;  // the yaw search's next angle, approached at kYawSlewRadPerS
+  bool yaw_slewing_ = false;
+  // Between yaw-search passes the command glides back to the spiral's start at kPassReturnSpeed.
+  bool pass_transition_ = false;
+  bool backed_off_ = false;  // lifted off a wedge; rearmed once the force has fallen
+  void backOffIfWedged(double force_norm);
+  Eigen::Vector3d transition_point_ = Eigen::Vector3d::Zero();
+  // One cycle of the glide to the next pass's start point (ends the transition once there and
+  // turned), with the search's axial preload held.
+  void glideStep(const Eigen::Vector3d& pass_start, double axial_force);
+  std::string passesText() const;  // " (N passes)" for the hole-not-found message
+  // Starts the next yaw-search pass; false when the angles are used up.
+  bool nextYawPass();
   Eigen::Vector3d p_cmd_ = Eigen::Vector3d::Zero();
   double contact_travel_ = 0.0;  // travel along v at the surface: measured at contact, else nominal
   std::unique_ptr<SpiralPath> spiral_;
   long spiral_index_ = 0;
   double spiral_clock_ = 0.0;
-  double spiral_axial_ = 0.0;  // admittance-held axial offset during the spiral
+  double spiral_axial_ = 0.0;   // admittance-held axial offset during the spiral
+  double spiral_height_ = 0.0;  // running depth of the search while not dipped (NaN: not yet measured)
+  double dip_since_ = -1.0;     // when the current dip began; < 0: not in a dip
+  bool dipped_ = false;
   // Guided search: the spiral's angle and radius, advanced at a constant path speed.
   double guided_theta_ = 0.0, guided_radius_ = 0.0;
   double guided_feed_ = 0.0;  // guided insertion: feed-forward travel along v since the phase began

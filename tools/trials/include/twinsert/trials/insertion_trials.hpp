@@ -40,6 +40,11 @@ struct TrialSample {
 
 TrialSample sampleTrial(const TrialErrorModel& model, std::uint64_t seed);
 
+// Sets one field of the error model by its command-line name (hole_sigma_mm, hole_max_mm,
+// yaw_max_deg, tilt_max_deg, grasp_offset_max_mm, friction_min, friction_max). Throws
+// std::invalid_argument naming the field for an unknown name, a non-number or a value out of range.
+void setTrialError(TrialErrorModel& model, const std::string& name, const std::string& value);
+
 struct TrialOutcome {
   std::uint64_t seed = 0;
   TrialSample sample;
@@ -49,6 +54,7 @@ struct TrialOutcome {
   double true_depth_short_m = 0.0;          // how far from fully assembled (ground truth)
   double true_lateral_error_m = 0.0;        // of the part's origin (the strict figure's measure)
   double true_fit_excess_m = 0.0;           // deepest peg wall point outside its hole (negative: inside)
+  double held_fit_excess_m = 0.0;           // the same while still held, before the release
   std::string worst_fit;                    // the fit it belongs to
   double final_penetration_m = 0.0;         // deepest mating/assembly penetration at the truth check
   bool inserted_strict = false;             // the old criterion: part origin within success_tolerance.lateral
@@ -63,8 +69,13 @@ struct TrialOptions {
   compliance::InsertionParameters params;
   TrialErrorModel errors;
   twin::TwinConfig twin;  // seed and friction are set per trial
-  double time_limit_s = 60.0;
+  // Simulated time a trial may run; ≤ 0: the controller's phase timeouts plus 15 s (its retract).
+  double time_limit_s = 0.0;
   bool keep_trace = false;
+  // After a successful insertion the gripper opens (as the cell does before it retracts) and the
+  // ground truth is taken once the part has settled in its fit; false: taken while still held,
+  // with the hand's last push on the walls.
+  bool release_before_check = true;
 };
 
 TrialOutcome runTrial(const core::CellDescription& cell, const InsertionTask& task, const TrialOptions& options,
