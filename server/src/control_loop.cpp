@@ -313,6 +313,9 @@ void ControlLoop::finishJob(bool stopping) {
               {"peak_torque_nm", r.peak_torque_nm},
               {"final_depth_m", r.final_depth_m},
               {"spiral_radius_at_find_m", r.spiral_radius_at_find_m},
+              {"search_passes", r.search_passes},
+              {"search_backoffs", r.search_backoffs},
+              {"yaw_turned_rad", r.final_yaw_rad},
               {"cycles", cycle_ + 1 - job_cycle_start_},
               {"missed_cycles", missed_ - job_missed_start_}};
   if (!execution_result_.is_null()) {
