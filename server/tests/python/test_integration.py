@@ -247,15 +247,15 @@ class TwinInsertion(unittest.TestCase):
         with self.server.client() as c:
             self.reset(c, [0.006, 0.0])
             start = c.state()["arms"]["right"]["tcp"]["p"]
-            # With a one-step yaw search: the second pass, turned 1.3 deg, fails too.
+            # With a one-step yaw search: the passes turned +1.3 and then -1.3 deg fail too.
             job = c.insert("right", goal=self.GOAL,
                            parameters={"spiral_max_radius_m": 0.003, "spiral_yaw_search_rad": 0.023})
             rec = c.wait(job, 120)
             self.assertEqual(rec["state"], "failed")
             self.assertEqual(rec["result"]["reason"], "hole_not_found")
-            self.assertEqual(rec["result"]["search_passes"], 2, rec["result"])
-            self.assertIn("2 passes", rec["result"]["message"])
-            self.assertAlmostEqual(rec["result"]["yaw_turned_rad"], 0.023, places=6)
+            self.assertEqual(rec["result"]["search_passes"], 3, rec["result"])
+            self.assertIn("3 passes", rec["result"]["message"])
+            self.assertAlmostEqual(rec["result"]["yaw_turned_rad"], -0.023, places=6)
             self.assertLess(rec["result"]["peak_force_n"], 40.0)
             end = c.state()["arms"]["right"]["tcp"]["p"]
             self.assertLess(max(abs(a - b) for a, b in zip(start, end)), 1e-3, "did not retract")
