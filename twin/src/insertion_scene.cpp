@@ -116,6 +116,24 @@ InsertionTask squarePegTask(const core::CellDescription& cell) {
   return t;
 }
 
+HandReach handReach(const core::ArmDescription& desc) {
+  HandReach hand;
+  for (const auto& j : desc.model->joints()) {
+    if (j.name != desc.finger_joint) continue;
+    const auto& links = desc.model->links();
+    const core::Link& finger = links[static_cast<size_t>(j.child_link)];
+    if (!finger.collisions.empty())
+      hand.finger_tip_m =
+          0.5 * finger.collisions.front().box_size.z() + finger.collisions.front().T_link_geometry.translation().z();
+    double bottom = -std::numeric_limits<double>::infinity();
+    for (const auto& c : links[static_cast<size_t>(j.parent_link)].collisions)
+      bottom = std::max(bottom, c.T_link_geometry.translation().z() + 0.5 * c.box_size.z());
+    if (std::isfinite(bottom))
+      hand.palm_gap_m = j.T_parent_joint.translation().z() - bottom;  // finger joint at the TCP
+  }
+  return hand;
+}
+
 InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::AssemblyModel& a,
                                const std::string& arm) {
   InsertionTask t;
@@ -159,10 +177,8 @@ InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::As
   // counterpart when fully inserted (a plug whose body enters a recess is held behind it), with
   // the palm clear of the part's back (the rule of the twin's assembly tests and the planner's
   // hand clearance).
-  const core::Link& finger = desc.model->link("left_finger_link");
-  const double finger_tip = finger.collisions.empty() ? 0.025
-                                                      : 0.5 * finger.collisions.front().box_size.z() +
-                                                            finger.collisions.front().T_link_geometry.translation().z();
+  const HandReach hand = handReach(desc);
+  const double finger_tip = hand.finger_tip_m, palm_gap = hand.palm_gap_m;
   double counter_front = std::numeric_limits<double>::infinity();  // nearest counterpart point ahead of the hand
   const Pose T_mating_assembly = a.T_assembly_mating.inverse();
   const double reach = 0.015;  // finger thickness and jaw travel around the gripped body
@@ -172,19 +188,10 @@ InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::As
     if (c.x() < lo.x() - reach || c.x() > hi.x() + reach || c.y() < lo.y() - reach || c.y() > hi.y() + reach) continue;
     counter_front = std::min(counter_front, c.z());
   }
-  double tip_front = std::min(face - 0.001, counter_front - 0.0015);
-  double palm_gap = 0.0;
-  for (const auto& j : desc.model->joints()) {
-    if (j.name != desc.finger_joint) continue;
-    const core::Link& base = desc.model->links()[static_cast<size_t>(j.parent_link)];
-    double bottom = -std::numeric_limits<double>::infinity();
-    for (const auto& c : base.collisions)
-      bottom = std::max(bottom, c.T_link_geometry.translation().z() + 0.5 * c.box_size.z());
-    palm_gap = j.T_parent_joint.translation().z() - bottom;
-  }
+  const double clear_front = std::min(face - 0.001, counter_front - 0.0015);
   // The palm sits palm_gap behind the TCP: it must stay 1 mm behind the part's back.
-  if (palm_gap > 0.0) tip_front = std::max(tip_front, lo.z() - palm_gap + 0.001 + finger_tip);
-  if (tip_front > std::min(face - 0.001, counter_front - 0.0015) + 1e-9 || tip_front - lo.z() < 0.003) {
+  const double tip_front = palm_gap > 0.0 ? std::max(clear_front, lo.z() - palm_gap + 0.001 + finger_tip) : clear_front;
+  if (tip_front > clear_front + 1e-9 || tip_front - lo.z() < 0.003) {
     throw std::invalid_argument("assembly '" + a.name + "': no axial grasp keeps the fingers " +
                                 "clear of the counterpart (" + std::to_string((face - counter_front) * 1e3) +
                                 " mm of the mating body enters it, " + std::to_string((face - lo.z()) * 1e3) +

@@ -12,6 +12,7 @@
 
 #include "twin_test_util.hpp"
 #include "twinsert/core/part_model.hpp"
+#include "twinsert/twin/insertion_scene.hpp"
 #include "twinsert/twin/part_spec.hpp"
 
 namespace twinsert::twin {
@@ -56,29 +57,6 @@ Eigen::AlignedBox3d worldBounds(const core::PartModel& m, const Pose& T_world_pa
   return box;
 }
 
-// Half-length of a finger pad along the approach axis, from the arm model: the pads span the TCP
-// height ± this (the finger links sit at the TCP).
-double fingerHalfLength(const core::ArmDescription& d) {
-  for (const auto& l : d.model->links())
-    if (l.name.find("finger") != std::string::npos && !l.collisions.empty())
-      return 0.5 * l.collisions.front().box_size.z() + l.collisions.front().T_link_geometry.translation().z();
-  throw std::runtime_error("no finger link");
-}
-
-// Where the TCP's approach axis starts the palm: the gripper base's collision box bottom.
-double palmGap(const core::ArmDescription& d) {
-  const auto& links = d.model->links();
-  for (const auto& j : d.model->joints()) {
-    if (j.name != d.finger_joint) continue;
-    const core::Link& base = links[static_cast<size_t>(j.parent_link)];
-    double bottom = -std::numeric_limits<double>::infinity();
-    for (const auto& c : base.collisions)
-      bottom = std::max(bottom, c.T_link_geometry.translation().z() + 0.5 * c.box_size.z());
-    return j.T_parent_joint.translation().z() - bottom;  // the finger joint sits at the TCP height
-  }
-  throw std::runtime_error("no finger joint");
-}
-
 // How far the mating part is from full insertion, in the assembly frame.
 struct InsertionError {
   double gap = 0.0;  // remaining travel along the insertion direction (negative: past full depth)
@@ -118,7 +96,8 @@ struct AssemblyScene {
     const Eigen::AlignedBox3d counter = worldBounds(model.assembly, T_world_assembly);
     const bool close_along_x = part.sizes().x() < part.sizes().y();
     grip_width = close_along_x ? part.sizes().x() : part.sizes().y();
-    const double pad = fingerHalfLength(desc), palm = palmGap(desc);
+    const HandReach hand = handReach(desc);
+    const double pad = hand.finger_tip_m, palm = hand.palm_gap_m;
     double tcp_z = counter.max().z() + 0.0015 + pad;
     tcp_z = std::max(tcp_z, part.max().z() - palm + 0.001);
     pad_overlap = part.max().z() - (tcp_z - pad);

@@ -270,7 +270,7 @@ TEST(InsertionTaskGrasp, FingersClearTheCounterpartWhenFullyInserted) {
   const InsertionTask task = taskFromAssembly(cell(), a);
   const core::Pose T_mating_tcp = task.T_mating_tcp;
   const Eigen::Vector3d ez = a.mating.T_part_mating.linear().col(2);  // towards the pins
-  const double tip = 0.5 * cell().arm(task.arm).model->link("left_finger_link").collisions.front().box_size.z();
+  const double tip = twin::handReach(cell().arm(task.arm)).finger_tip_m;
   const double tips_ez = ez.dot(T_mating_tcp.translation()) + tip;
   double counter_front = std::numeric_limits<double>::infinity();
   for (const Eigen::Vector3d& q : a.assembly.mesh.vertices)

@@ -64,12 +64,21 @@ struct InsertionTask {
 // front of the right arm: a task that needs no part library.
 InsertionTask squarePegTask(const core::CellDescription& cell);
 
+// The hand's reach along its approach axis, from the arm model: the pads span the TCP ±
+// finger_tip_m (the finger links sit at the TCP) and the palm (the gripper base's collision
+// boxes) begins palm_gap_m behind the TCP.
+struct HandReach {
+  double finger_tip_m = 0.025;
+  double palm_gap_m = 0.0;
+};
+HandReach handReach(const core::ArmDescription& arm);
+
 // A task for one assembly of the part library: the assembly part bolted to the table in front of
 // the arm, the mating part held for insertion. The grasp approaches along the insertion axis with
 // the fingers closing across the narrower side of the mating part's body (the part behind its
-// mating face) and sits as far back as the pads allow, so that the fingertips end 1 mm behind the
-// mating face and stay clear of the counterpart. Throws std::invalid_argument when the body is
-// wider than the jaw.
+// mating face), the fingertips as far forward as 1 mm behind the mating face and 1.5 mm clear of
+// the counterpart at full depth allow, the palm clear of the part's back. Throws
+// std::invalid_argument when the body is wider than the jaw or no such grasp exists.
 InsertionTask taskFromAssembly(const core::CellDescription& cell, const core::AssemblyModel& assembly,
                                const std::string& arm = "right");
 
