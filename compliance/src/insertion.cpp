@@ -301,6 +301,20 @@ void InsertionController::backOffIfWedged(double force_norm) {
   }
 }
 
+bool InsertionController::holeFound(double depth, double axial_force) const {
+  return (axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) ||
+         (params_.hole_found_depth_m > 0.0 && depth > params_.hole_found_depth_m);
+}
+
+bool InsertionController::dipHold(double t) const {
+  return params_.spiral_dip_hold_s > 0.0 && dipped_ && t - dip_since_ < params_.spiral_dip_hold_s;
+}
+
+void InsertionController::holdPreload(double axial_force) {
+  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
+  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+}
+
 void InsertionController::glideStep(const Eigen::Vector3d& pass_start, double axial_force) {
   // In the plane through the start pose: the glide is lateral, the preload's admittance axial.
   const double height = v_.dot(pass_start - p_start_);
@@ -309,8 +323,7 @@ void InsertionController::glideStep(const Eigen::Vector3d& pass_start, double ax
   const double step = kPassReturnSpeed * dt_;
   transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(transition_point_ + d.normalized() * step);
   if (transition_point_ == target && !yaw_slewing_) pass_transition_ = false;
-  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
-  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  holdPreload(axial_force);
   p_cmd_ = transition_point_ + v_ * (height + spiral_axial_);
 }
 
@@ -422,8 +435,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
 void InsertionController::stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
   // Found only when the force has gone and the peg has sunk: the grasp's compliance alone lets the
   // TCP creep past the contact height while the peg is still on the surface.
-  if ((axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) ||
-      (params_.hole_found_depth_m > 0.0 && depth > params_.hole_found_depth_m)) {
+  if (holeFound(depth, axial_force)) {
     result_.spiral_radius_at_find_m = spiral_->radius(spiral_index_);
     enterImpedance(t, depth);
     return;
@@ -458,7 +470,7 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
   const bool on_edge = params_.spiral_edge_ratio > 0.0 &&
                        lateral_force.norm() > std::max(params_.spiral_lateral_dead_band_n, edge_bound);
   // In a dip the reference waits (up to spiral_dip_hold_s) while the chamfer centres the part.
-  const bool dip_hold = params_.spiral_dip_hold_s > 0.0 && dipped_ && t - dip_since_ < params_.spiral_dip_hold_s;
+  const bool dip_hold = dipHold(t);
   if (axial_force >= params_.spiral_release_force_n && !dip_hold) spiral_clock_ += on_edge ? 0.2 * dt_ : dt_;
   while (spiral_clock_ >= step_time(spiral_index_)) {
     spiral_clock_ -= step_time(spiral_index_);
@@ -469,8 +481,7 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
   const Eigen::Vector3d lateral = (1.0 - a) * spiral_->point(spiral_index_) + a * spiral_->point(spiral_index_ + 1);
   // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
   backOffIfWedged(force.norm());
-  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
-  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  holdPreload(axial_force);
   spiral_lateral_ += params_.spiral_lateral_admittance_mps_per_n *
                      deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
                                                       : std::max(params_.spiral_lateral_dead_band_n, edge_bound)) *
@@ -482,8 +493,7 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
 }
 
 void InsertionController::stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
-  if ((axial_force < params_.spiral_release_force_n && depth > params_.hole_found_drop_m) ||
-      (params_.hole_found_depth_m > 0.0 && depth > params_.hole_found_depth_m)) {
+  if (holeFound(depth, axial_force)) {
     result_.spiral_radius_at_find_m = guided_radius_;
     enterImpedance(t, depth);
     return;
@@ -514,7 +524,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   // the contact normal leans over: an edge or a chamfer, the side of the hole.
   const double friction_bound = params_.guided_edge_ratio * std::max(axial_force, 0.0);
   const bool caught = lateral_force.norm() > std::max(params_.guided_stall_force_n, friction_bound);
-  const bool dip_hold = params_.spiral_dip_hold_s > 0.0 && dipped_ && t - dip_since_ < params_.spiral_dip_hold_s;
+  const bool dip_hold = dipHold(t);
   if (axial_force >= params_.spiral_release_force_n && !dip_hold) {
     // Archimedean spiral r = r0 + p θ / 2π followed at a constant path speed: dθ = ds / sqrt(r² + (p/2π)²).
     const double b = params_.guided_pitch_m / (2.0 * M_PI);
@@ -525,8 +535,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   }
   const Eigen::Vector3d lateral = guided_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
   backOffIfWedged(force.norm());
-  spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
-  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  holdPreload(axial_force);
   // Wrench guidance: a part caught on the hole's edge is pushed by the wall towards the hole; the
   // admittance follows that push while the reference waits.
   // Only the part of the lateral force that friction cannot explain is followed: friction drags

@@ -269,6 +269,11 @@ class InsertionController {
   // turned), with the search's axial preload held.
   void glideStep(const Eigen::Vector3d& pass_start, double axial_force);
   std::string passesText() const;  // " (N passes)" for the hole-not-found message
+  // The search's end: the force gone and the part sunk, or (hole_found_depth_m) sunk deep enough.
+  bool holeFound(double depth, double axial_force) const;
+  bool dipHold(double t) const;  // the search waits in a dip (spiral_dip_hold_s)
+  // The search's axial admittance: keeps spiral_push_force_n, within its travel bounds.
+  void holdPreload(double axial_force);
   // Starts the next yaw-search pass; false when the angles are used up.
   bool nextYawPass();
   Eigen::Vector3d p_cmd_ = Eigen::Vector3d::Zero();
