@@ -77,6 +77,11 @@ void requirePositive(double x, const char* name) {
 // Largest joint change accepted between consecutive IK solutions: a bigger jump means the solver
 // switched branch, which a Cartesian search motion of millimetres never needs.
 constexpr double kMaxIkJumpRad = 0.2;
+// Below this lateral force a retract goes straight out: friction and sensor noise are not a wall.
+constexpr double kRetractLateralDeadBandN = 2.0;
+// The yield is slower than the retract: faster, the arm's lag carries it past the clearance onto
+// the opposite wall.
+constexpr double kRetractLateralSpeedShare = 0.25;
 
 }  // namespace
 
@@ -265,6 +270,11 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
       const double back = travel(p_cmd_);
       if (back > 0.0) {
         p_cmd_ -= v_ * std::min(back, step);
+        // Give way to a wall's push: the force that tripped the abort is relieved, not dragged out.
+        Eigen::Vector3d yield = params_.retract_lateral_admittance_mps_per_n *
+                                deadBand(force - force.dot(v_) * v_, kRetractLateralDeadBandN) * dt_;
+        if (yield.norm() > kRetractLateralSpeedShare * step) yield *= kRetractLateralSpeedShare * step / yield.norm();
+        p_cmd_ += yield;
         break;
       }
       const Eigen::Vector3d to_start = p_start_ - p_cmd_;
@@ -287,6 +297,18 @@ namespace {
 constexpr double kYawSlewRadPerS = 0.25;
 constexpr double kPassReturnSpeed = 0.005;  // m/s, below the spiral's capped path speed
 }  // namespace
+
+void InsertionController::clampLateralOffset(const Eigen::Vector3d& reference) {
+  // The admittance may carry the part anywhere inside the search radius (a wall's push is the best
+  // hint there is), but not beyond it: the reference and the offset together stay in the circle.
+  // Bounding the offset alone let the two add up to twice the radius, where a D-sub's pins hang
+  // over the edge of its boss and catch on it.
+  const double radius = params_.spiral_max_radius_m;
+  Eigen::Vector3d from_centre = reference - search_centre_;
+  from_centre -= from_centre.dot(v_) * v_;
+  const Eigen::Vector3d total = from_centre + spiral_lateral_;
+  if (total.norm() > radius) spiral_lateral_ = total * (radius / total.norm()) - from_centre;
+}
 
 void InsertionController::backOffIfWedged(double force_norm) {
   // Wedged in the opening (a rim caught at a wrong yaw): lift out of it before the force limit,
@@ -397,7 +419,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     dip_since_ = -1.0;
     dipped_ = false;
     spiral_lateral_.setZero();
-    guided_centre_ = p_cmd_;
+    search_centre_ = p_cmd_;
     guided_u_ = planeStartDirection(v_);
     guided_theta_ = 0.0;
     guided_radius_ = 0.0;
@@ -486,9 +508,7 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
                      deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
                                                       : std::max(params_.spiral_lateral_dead_band_n, edge_bound)) *
                      dt_;
-  // The admittance may carry the part anywhere within the search radius, not beyond it.
-  if (spiral_lateral_.norm() > params_.spiral_max_radius_m)
-    spiral_lateral_ *= params_.spiral_max_radius_m / spiral_lateral_.norm();
+  clampLateralOffset(lateral);
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 
@@ -512,7 +532,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
     return;
   }
   if (pass_transition_) {
-    glideStep(guided_centre_ + params_.spiral_start_radius_m * guided_u_, axial_force);
+    glideStep(search_centre_ + params_.spiral_start_radius_m * guided_u_, axial_force);
     return;
   }
   const Eigen::Vector3d lateral_force = force - force.dot(v_) * v_;
@@ -533,7 +553,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
     guided_theta_ += ds / std::sqrt(r * r + b * b);
     guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
   }
-  const Eigen::Vector3d lateral = guided_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+  const Eigen::Vector3d lateral = search_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
   backOffIfWedged(force.norm());
   holdPreload(axial_force);
   // Wrench guidance: a part caught on the hole's edge is pushed by the wall towards the hole; the
@@ -544,10 +564,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
                      deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
                                                       : std::max(params_.spiral_lateral_dead_band_n, friction_bound)) *
                      dt_;
-  // The admittance may carry the part anywhere inside the search radius (the wall's push is the
-  // best hint there is), but not beyond it.
-  const double max_offset = params_.spiral_max_radius_m;
-  if (spiral_lateral_.norm() > max_offset) spiral_lateral_ *= max_offset / spiral_lateral_.norm();
+  clampLateralOffset(lateral);
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 
@@ -575,9 +592,9 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
       guided_resumes_ < 5) {
     ++guided_resumes_;
     // The search's axial offset takes over where the insertion left the command: no jump.
-    spiral_axial_ = (p_cmd_ - guided_centre_).dot(v_);
+    spiral_axial_ = (p_cmd_ - search_centre_).dot(v_);
     spiral_lateral_ =
-        p_cmd_ - guided_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+        p_cmd_ - search_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
     enter(Phase::SpiralSearch, t);
     return;
   }

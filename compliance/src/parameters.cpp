@@ -55,6 +55,7 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"spiral_timeout_s", &P::spiral_timeout_s, 0.01, 600.0},
       {"impedance_timeout_s", &P::impedance_timeout_s, 0.01, 600.0},
       {"retract_speed_mps", &P::retract_speed_mps, 1e-4, 0.1},
+      {"retract_lateral_admittance_mps_per_n", &P::retract_lateral_admittance_mps_per_n, 0.0, 0.01},
       {"fast_approach_speed_mps", &P::fast_approach_speed_mps, 1e-4, 0.1},
       {"approach_slowdown_m", &P::approach_slowdown_m, 0.0, 0.05},
       {"guided_pitch_m", &P::guided_pitch_m, 1e-5, 0.01},

@@ -540,27 +540,68 @@ TEST(InsertionDip, HoldWaitsInTheDipThenResumes) {
 
 TEST(Insertion, LateralAdmittanceStaysInsideTheSearchRadius) {
   // A steady sideways push (a wall the search keeps meeting) cannot carry the search further than
-  // its radius from where it began.
-  ScriptedArm arm;
-  const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
-  auto surface = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.05, 0.0), 0.0004);
-  arm.setWrench([&](const Eigen::Vector3d& p) {
-    Eigen::Vector3d f = surface(p);
-    if (f.z() > 0) f.x() = -6.0;
-    return f;
-  });
-  InsertionParameters params;
-  params.spiral_max_radius_m = 0.002;
-  params.spiral_timeout_s = 5.0;
-  InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
-  c.start(arm.state());
-  double farthest = 0.0;
-  while (!c.finished() && arm.cycles() < 50000) {
-    arm.apply(c.step(arm.state()));
-    if (c.phase() == Phase::SpiralSearch)
-      farthest = std::max(farthest, (arm.state().T_world_tcp.translation() - start).head<2>().norm());
+  // its radius from where it began: the path and the admittance's offset together, in both
+  // strategies (bounding the offset alone allowed twice the radius).
+  for (const Strategy strategy : {Strategy::Paper, Strategy::Guided}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    auto surface = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.05, 0.0), 0.0004);
+    arm.setWrench([&](const Eigen::Vector3d& p) {
+      Eigen::Vector3d f = surface(p);
+      if (f.z() > 0) f.x() = -12.0;
+      return f;
+    });
+    InsertionParameters params;
+    params.strategy = strategy;
+    params.spiral_max_radius_m = 0.002;
+    params.spiral_timeout_s = 5.0;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    double farthest = 0.0;
+    while (!c.finished() && arm.cycles() < 50000) {
+      arm.apply(c.step(arm.state()));
+      if (c.phase() == Phase::SpiralSearch)
+        farthest = std::max(farthest, (arm.state().T_world_tcp.translation() - start).head<2>().norm());
+    }
+    EXPECT_GT(farthest, 0.9 * params.spiral_max_radius_m) << strategyName(strategy) << ": the push reached the edge";
+    EXPECT_LE(farthest, params.spiral_max_radius_m + 1e-6) << strategyName(strategy);
   }
-  EXPECT_LE(farthest, 2 * params.spiral_max_radius_m + 1e-4);
+}
+
+TEST(Insertion, RetractGivesWayToTheWallThatTrippedTheAbort) {
+  // A sideways push growing with the depth (50 N at 1 mm) trips the force limit. Straight out, the
+  // retract keeps its line under that load; with the lateral admittance it also moves along the
+  // push, no faster than a quarter of the retract speed, until the wall lets go.
+  double yielded[2] = {0.0, 0.0};
+  for (int k = 0; k < 2; ++k) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    InsertionParameters params;
+    params.retract_lateral_admittance_mps_per_n = k == 0 ? 0.0 : 0.0005;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    arm.setWrench([&](const Eigen::Vector3d& p) {
+      return Eigen::Vector3d(50.0 * std::clamp((start.z() - p.z()) / 0.001, 0.0, 1.0), 0, 0);
+    });
+    c.start(arm.state());
+    double x_abort = std::nan(""), largest_step = 0.0, x_prev = 0.0;
+    while (!c.finished() && arm.cycles() < 5000) {
+      arm.apply(c.step(arm.state()));
+      const Eigen::Vector3d p = arm.state().T_world_tcp.translation();
+      if (c.phase() != Phase::Retract) continue;
+      if (std::isnan(x_abort)) x_abort = x_prev = p.x();
+      if (start.z() - p.z() > 1e-6) {  // still on the way out
+        largest_step = std::max(largest_step, std::abs(p.x() - x_prev));
+        yielded[k] = p.x() - x_abort;
+      }
+      x_prev = p.x();
+    }
+    EXPECT_EQ(c.result().reason, AbortReason::ForceLimit);
+    EXPECT_EQ(c.phase(), Phase::Failed);
+    EXPECT_LT((arm.state().T_world_tcp.translation() - start).norm(), 0.0005) << "back at the start";
+    EXPECT_LE(largest_step, 0.25 * params.retract_speed_mps * ScriptedArm::kPeriod + 1e-7);
+  }
+  EXPECT_NEAR(yielded[0], 0.0, 1e-6) << "straight out without the admittance";
+  EXPECT_GT(yielded[1], 0.0001) << "along the push with it";
 }
 
 TEST(InsertionYaw, YawSearchTurnsToTheNextAngleAfterAFailedPass) {

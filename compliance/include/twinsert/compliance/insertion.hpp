@@ -121,6 +121,10 @@ struct InsertionParameters {
   double spiral_timeout_s = 30.0;
   double impedance_timeout_s = 10.0;
   double retract_speed_mps = 0.02;
+  // While backing out along the axis the reference also gives way to the lateral force beyond
+  // 2 N (m/s per N, capped at a quarter of retract_speed_mps): a part wedged against a wall is not pulled out
+  // along it under load. 0 = straight out only.
+  double retract_lateral_admittance_mps_per_n = 0.0;
 
   // Strategy::Guided only (the paper's strategy ignores these). See docs/compliance.md.
   // Approach: fast until approach_slowdown_m before the nominal surface, then approach_speed_mps.
@@ -263,6 +267,7 @@ class InsertionController {
   // Between yaw-search passes the command glides back to the spiral's start at kPassReturnSpeed.
   bool pass_transition_ = false;
   bool backed_off_ = false;  // lifted off a wedge; rearmed once the force has fallen
+  void clampLateralOffset(const Eigen::Vector3d& reference);
   void backOffIfWedged(double force_norm);
   Eigen::Vector3d transition_point_ = Eigen::Vector3d::Zero();
   // One cycle of the glide to the next pass's start point (ends the transition once there and
@@ -290,7 +295,7 @@ class InsertionController {
   double guided_feed_ = 0.0;  // guided insertion: feed-forward travel along v since the phase began
   bool guided_feed_backed_off_ = false;
   int guided_resumes_ = 0;  // returns from the insertion to the search (false finds)
-  Eigen::Vector3d guided_centre_ = Eigen::Vector3d::Zero(), guided_u_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d search_centre_ = Eigen::Vector3d::Zero(), guided_u_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d spiral_lateral_ = Eigen::Vector3d::Zero();  // admittance offset in the plane
   double seat_depth_ = 0.0, seat_since_ = 0.0;
   ImpedanceFilter impedance_;
