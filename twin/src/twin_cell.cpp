@@ -64,6 +64,25 @@ class CappedDispatcher : public btCollisionDispatcher {
   double cap_;
 };
 
+// Bullet gives a contact the product of its two bodies' friction coefficients, so two parts of
+// 0.5 touched at 0.25 and the trials' sampled part friction of 0.3-0.8 acted as 0.09-0.64. The
+// twin's coefficients are per material: a contact gets the geometric mean sqrt(mu_a mu_b) (two
+// bodies of the same value: that value), written on every contact point after the narrow phase and
+// before the solver reads it.
+class TwinWorld final : public btDiscreteDynamicsWorld {
+ public:
+  using btDiscreteDynamicsWorld::btDiscreteDynamicsWorld;
+  void performDiscreteCollisionDetection() override {
+    btDiscreteDynamicsWorld::performDiscreteCollisionDetection();
+    btDispatcher* d = getDispatcher();
+    for (int i = 0; i < d->getNumManifolds(); ++i) {
+      btPersistentManifold* m = d->getManifoldByIndexInternal(i);
+      const double mu = std::sqrt(m->getBody0()->getFriction() * m->getBody1()->getFriction());
+      for (int k = 0; k < m->getNumContacts(); ++k) m->getContactPoint(k).m_combinedFriction = mu;
+    }
+  }
+};
+
 }  // namespace
 
 struct TwinCell::Impl {
@@ -246,8 +265,8 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
   detail::registerHullPairAlgorithm(*w.dispatcher, *w.hull_pair_create);
   w.broadphase = std::make_unique<btDbvtBroadphase>();
   w.solver = std::make_unique<btSequentialImpulseConstraintSolver>();
-  w.world = std::make_unique<btDiscreteDynamicsWorld>(w.dispatcher.get(), w.broadphase.get(), w.solver.get(),
-                                                      w.collision_config.get());
+  w.world =
+      std::make_unique<TwinWorld>(w.dispatcher.get(), w.broadphase.get(), w.solver.get(), w.collision_config.get());
   w.world->setGravity(btVector3(0, 0, -kGravity));
   btContactSolverInfo& si = w.world->getSolverInfo();
   si.m_numIterations = config_.solver_iterations;

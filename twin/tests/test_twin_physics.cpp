@@ -118,6 +118,39 @@ TEST(TwinPhysics, RestingPartsDoNotDrift) {
   EXPECT_GT(cell.contactNormalForce("box", "table"), 0.0);  // it really rests on the table
 }
 
+TEST(TwinPhysics, PartOnAnInclineSticksBelowTheFrictionAngleAndSlidesAbove) {
+  // Two bodies of friction 0.5 touch at 0.5 (friction angle 26.6 deg): a block on a ramp tilted
+  // 20 deg stays; on 33 deg it slides down with a = g (sin 33 - 0.5 cos 33) = 1.23 m/s^2. Bullet's
+  // own product rule (0.25) slid on both and at 3.3 m/s^2.
+  for (const double tilt_deg : {20.0, 33.0}) {
+    TwinCell cell(loadTestCell());
+    const double z0 = tableTop(cell);
+    const double tilt = core::degToRad(tilt_deg);
+    const Eigen::Matrix3d R(Eigen::AngleAxisd(tilt, Eigen::Vector3d::UnitY()));
+    Pose T_ramp = Pose::Identity();
+    T_ramp.linear() = R;
+    T_ramp.translation() = Eigen::Vector3d(0.40, 0.0, z0 + 0.06);
+    PartSpec ramp = makeBoxPart("ramp", {0.20, 0.06, 0.01}, 0.0);
+    ramp.friction = 0.5;
+    cell.addPart(ramp, T_ramp);
+    PartSpec block = makeBoxPart("block", {0.03, 0.03, 0.02}, 0.05);
+    block.friction = 0.5;
+    Pose T_block = T_ramp;
+    T_block.translation() += R * Eigen::Vector3d(0.05, 0.0, 0.005 + 0.01);
+    const int b = cell.addPart(block, T_block);
+    const double t = 0.2;
+    for (int i = 0; i < static_cast<int>(t / cell.controlPeriod()); ++i) cell.waitForNextCycle();
+    const double moved = (cell.truePartPose(b).translation() - T_block.translation()).norm();
+    const double a = 9.81 * (std::sin(tilt) - 0.5 * std::cos(tilt));
+    std::printf("[figures] block on a %.0f deg ramp (friction 0.5 on 0.5): moved %.3g mm in %.1f s (expected %.3g)\n",
+                tilt_deg, moved * 1e3, t, a > 0 ? 0.5 * a * t * t * 1e3 : 0.0);
+    if (a < 0)
+      EXPECT_LT(moved, 1e-4) << "sticks below the friction angle";
+    else
+      EXPECT_NEAR(moved, 0.5 * a * t * t, 0.15 * 0.5 * a * t * t) << "slides with friction 0.5";
+  }
+}
+
 TEST(TwinPhysics, GraspLiftHoldWithoutSlip) {
   PegScene s;
   s.cell->resetMaxPenetration();
