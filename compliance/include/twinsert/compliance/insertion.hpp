@@ -122,8 +122,8 @@ struct InsertionParameters {
   double impedance_timeout_s = 10.0;
   double retract_speed_mps = 0.02;
   // While backing out along the axis the reference also gives way to the lateral force beyond
-  // 2 N (m/s per N, capped at a quarter of retract_speed_mps): a part wedged against a wall is not pulled out
-  // along it under load. 0 = straight out only.
+  // 2 N (m/s per N, capped at a quarter of retract_speed_mps): a part wedged against a wall is
+  // not pulled out along it under load. 0 = straight out only.
   double retract_lateral_admittance_mps_per_n = 0.0;
 
   // Strategy::Guided only (the paper's strategy ignores these). See docs/compliance.md.
