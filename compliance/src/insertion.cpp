@@ -130,6 +130,7 @@ void InsertionController::start(const core::ArmState& s) {
   p_start_ = s.T_world_tcp.translation();
   R_start_ = s.T_world_tcp.linear();
   yaw_cmd_ = 0.0;
+  ease_since_ = -1.0;
   yaw_slew_target_ = 0.0;
   yaw_slewing_ = false;
   pass_transition_ = false;
@@ -229,7 +230,7 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
     }
   }
 
-  if (phase_ == Phase::SpiralSearch) {
+  if (phase_ == Phase::SpiralSearch && !hopping()) {
     // The search's height drifts with the surface's tilt and the preload's grasp compression; a
     // dip is a sudden sink below that running height.
     if (std::isnan(spiral_height_)) spiral_height_ = depth;
@@ -256,12 +257,15 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
       break;
     case Phase::SpiralSearch:
       if (guided())
-        stepGuidedSearch(t, depth, axial_force, force);
+        stepGuidedSearch(t, p, depth, axial_force, force);
       else
         stepSpiral(t, depth, axial_force, force);
       break;
     case Phase::Impedance:
-      stepImpedance(t, depth, axial_force, force);
+      if (ease_since_ >= 0.0)
+        stepEase(t, axial_force);
+      else
+        stepImpedance(t, depth, axial_force, force);
       break;
     case Phase::Retract: {
       // Straight back out along the insertion axis first, then across to the start: a part still
@@ -424,6 +428,10 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     guided_theta_ = 0.0;
     guided_radius_ = 0.0;
     guided_resumes_ = 0;
+    hop_stage_ = HopStage::Lift;
+    hop_face_axial_ = 0.0;
+    hop_face_depth_ = 0.0;
+    hop_moved_ = 0.0;
     enter(Phase::SpiralSearch, t);
     return;
   }
@@ -512,7 +520,8 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 
-void InsertionController::stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
+void InsertionController::stepGuidedSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force,
+                                           const Eigen::Vector3d& force) {
   if (holeFound(depth, axial_force)) {
     result_.spiral_radius_at_find_m = guided_radius_;
     enterImpedance(t, depth);
@@ -522,6 +531,7 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
     if (nextYawPass()) {
       guided_theta_ = 0.0;
       guided_radius_ = 0.0;
+      hop_moved_ = 0.0;  // a hop search is in the air here (the radius grows only then): it stays there
       return;
     }
     abort(AbortReason::HoleNotFound, "search reached its maximum radius without finding the hole" + passesText(), t);
@@ -529,6 +539,10 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   }
   if (t - phase_t0_ > params_.spiral_timeout_s) {
     abort(AbortReason::PhaseTimeout, "search timed out", t);
+    return;
+  }
+  if (hopping()) {
+    stepHop(t, p, depth, axial_force);
     return;
   }
   if (pass_transition_) {
@@ -568,9 +582,100 @@ void InsertionController::stepGuidedSearch(double t, double depth, double axial_
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
 
+void InsertionController::reachedDepth(double t) {
+  if (params_.ease_time_s > 0.0)
+    ease_since_ = t;
+  else
+    enter(Phase::Succeeded, t);
+}
+
+void InsertionController::stepEase(double t, double axial_force) {
+  // A fixed dwell, not "until eased": ending as soon as the force was down (about 0.08 s in the
+  // twin) left the tube wedged as often as no ease at all (vacuum tube, guided, 200 trials).
+  if (t - ease_since_ >= params_.ease_time_s) {
+    enter(Phase::Succeeded, t);
+    return;
+  }
+  // The search's axial admittance, towards the light push: the part stays on its stop.
+  p_cmd_ += v_ * (params_.spiral_admittance_mps_per_n * (params_.ease_push_force_n - axial_force) * dt_);
+}
+
+Eigen::Vector3d InsertionController::guidedPoint() const {
+  const Eigen::Matrix3d turn = rodrigues(guided_theta_, v_);
+  return search_centre_ + guided_radius_ * (turn * guided_u_);
+}
+
+void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double depth, double axial_force) {
+  const double speed = params_.approach_speed_mps * dt_;
+  const double b = params_.guided_pitch_m / (2.0 * M_PI);
+  Eigen::Vector3d lateral = guidedPoint();
+  switch (hop_stage_) {
+    case HopStage::Lift:
+      spiral_axial_ = std::max(spiral_axial_ - speed, hop_face_axial_ - params_.hop_lift_m);
+      // Off the face (the command up and the push gone): move.
+      if (spiral_axial_ <= hop_face_axial_ - params_.hop_lift_m && axial_force < params_.spiral_release_force_n)
+        hop_stage_ = HopStage::Move;
+      break;
+    case HopStage::Move:
+      if (pass_transition_) {
+        // To the next yaw pass's start, in the air, while the tool turns.
+        const Eigen::Vector3d target = search_centre_ + params_.spiral_start_radius_m * guided_u_;
+        const Eigen::Vector3d from = transition_point_ - v_ * v_.dot(transition_point_ - search_centre_);
+        const Eigen::Vector3d d = target - from;
+        const double step = kPassReturnSpeed * dt_;
+        transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(from + d.normalized() * step);
+        if (transition_point_ == target && !yaw_slewing_) {
+          pass_transition_ = false;
+          hop_stage_ = HopStage::Descend;
+        }
+      } else {
+        // An offset left by a return from the insertion (a false find) fades while in the air.
+        const double fade = kPassReturnSpeed * dt_;
+        spiral_lateral_ = spiral_lateral_.norm() <= fade
+                              ? Eigen::Vector3d::Zero()
+                              : Eigen::Vector3d(spiral_lateral_ * (1.0 - fade / spiral_lateral_.norm()));
+        // One pitch along the spiral at the search speed (dθ = ds / sqrt(r² + b²)).
+        const double ds = std::min(params_.guided_search_speed_mps * dt_, params_.guided_pitch_m - hop_moved_);
+        const double r = std::max(guided_radius_, params_.spiral_start_radius_m);
+        guided_theta_ += ds / std::sqrt(r * r + b * b);
+        guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
+        hop_moved_ += ds;
+        lateral = guidedPoint();
+        if (hop_moved_ >= params_.guided_pitch_m - 1e-12) {
+          hop_moved_ = 0.0;
+          hop_stage_ = HopStage::Descend;
+        }
+      }
+      break;
+    case HopStage::Descend:
+      if (axial_force > params_.contact_force_n) {
+        // Back on something: the servo lags, so take the command back to where the part is.
+        spiral_axial_ = v_.dot(p - search_centre_);
+        if (depth - hop_face_depth_ > params_.hop_found_drop_m) {
+          result_.spiral_radius_at_find_m = guided_radius_;
+          enterImpedance(t, depth);
+          return;
+        }
+        // The face: follow its height (tilt, grasp), then hop on.
+        hop_face_depth_ += 0.5 * (depth - hop_face_depth_);
+        hop_face_axial_ = spiral_axial_;
+        hop_stage_ = HopStage::Lift;
+        break;
+      }
+      spiral_axial_ += speed;
+      break;
+  }
+  if (pass_transition_) {
+    // Between passes: from where the last pass left the command, in the search's plane.
+    p_cmd_ = transition_point_ - v_ * v_.dot(transition_point_ - search_centre_) + v_ * spiral_axial_;
+    return;
+  }
+  p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
+}
+
 void InsertionController::stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
   if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m) {
-    enter(Phase::Succeeded, t);
+    reachedDepth(t);
     return;
   }
   const double seat_time = guided() ? params_.guided_seat_time_s : params_.seat_time_s;
@@ -579,7 +684,7 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
     seat_depth_ = depth;
     seat_since_ = t;
   } else if (t - seat_since_ >= seat_time && depth >= goal_.insertion_depth_m - params_.seat_tolerance_m) {
-    enter(Phase::Succeeded, t);
+    reachedDepth(t);
     return;
   }
   // Guided: held without progress well short of the depth the plan expects, after a search
@@ -595,6 +700,10 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
     spiral_axial_ = (p_cmd_ - search_centre_).dot(v_);
     spiral_lateral_ =
         p_cmd_ - search_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+    // A hop search lifts off from here to its lift above the face (not above this dip: a D-sub's
+    // sleeve caught 0.5 mm down its boss was dragged across it) and hops on.
+    hop_stage_ = HopStage::Lift;
+    hop_moved_ = 0.0;
     enter(Phase::SpiralSearch, t);
     return;
   }

@@ -44,6 +44,8 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"impedance_max_speed_mps", &P::impedance_max_speed_mps, 1e-4, 0.25},
       {"seat_tolerance_m", &P::seat_tolerance_m, 0.0, 0.02},
       {"seat_time_s", &P::seat_time_s, 0.0, 10.0},
+      {"ease_time_s", &P::ease_time_s, 0.0, 5.0},
+      {"ease_push_force_n", &P::ease_push_force_n, 0.0, 100.0},
       {"yaw_admittance_radps_per_nm", &P::yaw_admittance_radps_per_nm, 0.0, 100.0},
       {"yaw_dead_band_nm", &P::yaw_dead_band_nm, 0.0, 5.0},
       {"yaw_max_rad", &P::yaw_max_rad, 0.0, 0.5},
@@ -68,6 +70,8 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"guided_lateral_dead_band_n", &P::guided_lateral_dead_band_n, 0.0, 50.0},
       {"guided_seat_time_s", &P::guided_seat_time_s, 0.0, 10.0},
       {"guided_resume_time_s", &P::guided_resume_time_s, 0.01, 10.0},
+      {"hop_lift_m", &P::hop_lift_m, 0.0, 0.005},
+      {"hop_found_drop_m", &P::hop_found_drop_m, 1e-5, 0.005},
   };
   return table;
 }

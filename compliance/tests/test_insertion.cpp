@@ -711,5 +711,114 @@ TEST(Insertion, FalseFindResumesTheSpiral) {
   }
 }
 
+TEST(InsertionEase, PushEasesForTheSetTimeBeforeSuccessAndIsOffByDefault) {
+  // The hole right under the start: the part meets the bottom with the linear search's push and
+  // is in at once. Off, the insertion succeeds in that cycle with the push still on; on, the push
+  // eases to ease_push_force_n for ease_time_s first, still at depth.
+  for (const double ease_s : {0.0, 0.4}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    arm.setWrench(surfaceWithHole(start, start.head<2>(), 0.002));
+    InsertionParameters params;
+    params.ease_time_s = ease_s;
+    params.ease_push_force_n = 0.5;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    double in_at = -1.0;
+    while (!c.finished() && arm.cycles() < 5000) {
+      arm.apply(c.step(arm.state()));
+      // In: on the bottom with the contact force (the controller sees it in its next step).
+      if (in_at < 0.0 && -arm.state().wrench_sensor.z() > params.contact_force_n) {
+        in_at = arm.state().time_s;
+      }
+    }
+    ASSERT_TRUE(c.result().success) << abortReasonName(c.result().reason) << ": " << c.result().message;
+    ASSERT_GE(in_at, 0.0);
+    const double axial_end = -arm.state().wrench_sensor.z();
+    const double end_depth = start.z() - kApproach - arm.state().T_world_tcp.translation().z();
+    if (ease_s == 0.0) {
+      EXPECT_NEAR(arm.state().time_s, in_at, 3.5 * ScriptedArm::kPeriod) << "success as soon as it is in";
+      EXPECT_GT(axial_end, params.contact_force_n) << "let go with the push on";
+    } else {
+      // The search's admittance eases it (time constant about 0.13 s on this 2e4 N/m bottom).
+      EXPECT_NEAR(arm.state().time_s - in_at, ease_s, 3.5 * ScriptedArm::kPeriod);
+      EXPECT_LE(axial_end, params.ease_push_force_n + 0.5) << "eased";
+      EXPECT_GT(axial_end, 0.0) << "let go resting on the bottom";
+      EXPECT_GT(end_depth, kDepth - goalDown().depth_tolerance_m) << "still at depth";
+    }
+  }
+}
+
+TEST(InsertionHop, SearchMovesOnlyInTheAirAndFindsTheHole) {
+  // The hop search never moves the part sideways while it presses on the face (no drag at any
+  // friction); the sliding guided search does. Both find the offset hole and insert.
+  for (const double lift : {0.0, 0.001}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    const Eigen::Vector2d hole = start.head<2>() + Eigen::Vector2d(0.0012, -0.0009);
+    arm.setWrench(surfaceWithHole(start, hole, 0.0004));
+    InsertionParameters params;
+    params.strategy = Strategy::Guided;
+    params.hop_lift_m = lift;
+    params.guided_pitch_m = 0.0004;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    double dragged_m = 0.0;  // lateral travel while pressing on the face
+    int hops = 0;
+    bool pressing_before = false;
+    while (!c.finished() && arm.cycles() < 50000) {
+      const Eigen::Vector2d before = arm.state().T_world_tcp.translation().head<2>();
+      const bool searching = c.phase() == Phase::SpiralSearch;
+      arm.apply(c.step(arm.state()));
+      const bool pressing = -arm.state().wrench_sensor.z() > params.spiral_release_force_n;
+      if (searching && pressing && pressing_before)
+        dragged_m += (arm.state().T_world_tcp.translation().head<2>() - before).norm();
+      if (searching && pressing && !pressing_before) ++hops;
+      pressing_before = pressing;
+    }
+    ASSERT_TRUE(c.result().success) << "lift " << lift << ": " << abortReasonName(c.result().reason) << ": "
+                                    << c.result().message;
+    EXPECT_LT((arm.state().T_world_tcp.translation().head<2>() - hole).norm(), 0.0004);
+    if (lift > 0.0) {
+      EXPECT_LT(dragged_m, 1e-6) << "hopped, not dragged";
+      EXPECT_GT(hops, 10) << "one landing per pitch along the spiral";
+    } else {
+      EXPECT_GT(dragged_m, 0.001) << "the sliding search drags the part over the face";
+    }
+  }
+}
+
+TEST(InsertionHop, LandingBelowTheFaceIsAFind) {
+  // A 0.3 mm deep recess (a sleeve dropping over its boss, a chamfer) in a face the part cannot
+  // sink into further: a landing that much below the face's contact depth ends the search there.
+  for (const double found_drop : {0.00015, 0.0005}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    const Eigen::Vector2d recess = start.head<2>() + Eigen::Vector2d(-0.0008, 0.0006);
+    arm.setWrench([=](const Eigen::Vector3d& p) {
+      double floor_z = start.z() - kApproach;
+      if ((p.head<2>() - recess).norm() < 0.0005) floor_z -= 0.0003;
+      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+    });
+    InsertionParameters params;
+    params.strategy = Strategy::Guided;
+    params.hop_lift_m = 0.001;
+    params.hop_found_drop_m = found_drop;
+    params.guided_pitch_m = 0.0004;
+    params.spiral_max_radius_m = 0.0015;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    while (c.phase() == Phase::LinearSearch) arm.apply(c.step(arm.state()));
+    while (c.phase() == Phase::SpiralSearch && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+    if (found_drop < 0.0003) {
+      ASSERT_EQ(c.phase(), Phase::Impedance) << "found the recess";
+      EXPECT_LT((arm.state().T_world_tcp.translation().head<2>() - recess).norm(), 0.0005);
+    } else {
+      EXPECT_NE(c.phase(), Phase::Impedance) << "a 0.3 mm recess is not a 0.5 mm find";
+      EXPECT_EQ(c.result().reason, AbortReason::HoleNotFound) << c.result().message;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace twinsert::compliance

@@ -97,6 +97,14 @@ struct InsertionParameters {
   // depth counts from the first contact, which a chamfer can put up to its height early.
   double seat_tolerance_m = 0.002;
   double seat_time_s = 0.2;
+  // Ease before the release, beyond the paper: once in, the push eases to ease_push_force_n for
+  // ease_time_s before the insertion reports success, so the hand lets go of a part resting on
+  // its stop rather than of one pressed in by the full push (at high friction the push holds the
+  // part tilted against two walls of its bore, and friction keeps it there after the release).
+  // Only the axial push changes: a lateral or tilt give with no dead band chattered against the
+  // walls in trials. 0: success the moment the depth is reached (the paper).
+  double ease_time_s = 0.0;
+  double ease_push_force_n = 0.5;
   // Yaw compliance, beyond the paper (whose search and insertion hold the orientation): in the
   // search and insertion phases the tool turns about v by yaw_admittance_radps_per_nm per N·m of
   // the measured torque about v at the TCP beyond yaw_dead_band_nm, at most yaw_max_rad from the
@@ -155,6 +163,15 @@ struct InsertionParameters {
   // depth was false (the part dipped into a chamfer and stopped on the edge): the search resumes
   // where it left off (at most 5 times).
   double guided_resume_time_s = 0.3;
+  // Hop search (guided only; 0: off, the search slides): instead of dragging the part over the
+  // face under the preload, the search lifts it hop_lift_m, moves it guided_pitch_m along the
+  // spiral in the air, and lowers it at approach_speed_mps until the contact force is back. A
+  // contact hop_found_drop_m or more below the face's running contact depth is a find (the
+  // part has dropped into a chamfer or over its counterpart), and so is sinking past
+  // hole_found_drop_m without contact. At high friction the slide's drag (μ up to 0.8 × the
+  // preload, more on an edge) makes it crawl or wedge; a hop drags nothing.
+  double hop_lift_m = 0.0;
+  double hop_found_drop_m = 0.00015;
 };
 
 // What the plan says about the insertion, in the world frame. No ground truth: these are the
@@ -241,9 +258,22 @@ class InsertionController {
   double travel(const Eigen::Vector3d& p) const { return (p - p_start_).dot(v_); }
   void stepLinear(const core::ArmState& s, double t, double depth, double axial_force);
   void stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force);
-  void stepGuidedSearch(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  void stepGuidedSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force,
+                        const Eigen::Vector3d& force);
   void stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  // In: ease the push first when ease_time_s > 0, else succeed now.
+  void reachedDepth(double t);
+  void stepEase(double t, double axial_force);
   bool guided() const { return params_.strategy == Strategy::Guided; }
+  bool hopping() const { return guided() && params_.hop_lift_m > 0.0; }
+  // One cycle of the hop search (after the found, radius and timeout checks).
+  void stepHop(double t, const Eigen::Vector3d& p, double depth, double axial_force);
+  Eigen::Vector3d guidedPoint() const;  // the guided spiral's point at (guided_theta_, guided_radius_)
+  enum class HopStage { Lift, Move, Descend };
+  HopStage hop_stage_ = HopStage::Lift;
+  double hop_face_axial_ = 0.0;  // axial command offset of the last face contact
+  double hop_face_depth_ = 0.0;  // running measured depth of the face contacts
+  double hop_moved_ = 0.0;       // path length moved in this hop
 
   // Turns the commanded orientation with the torque about v (yaw compliance); no-op when off.
   void complyYaw(const Eigen::Vector3d& torque_world_at_tcp);
@@ -262,6 +292,7 @@ class InsertionController {
   Eigen::Vector3d p_start_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d R_start_ = Eigen::Matrix3d::Identity();
   double yaw_cmd_ = 0.0;          // commanded turn about v from R_start_
+  double ease_since_ = -1.0;      // when the push began to ease; < 0: not easing
   double yaw_slew_target_ = 0.0;  // the yaw search's next angle, approached at kYawSlewRadPerS
   bool yaw_slewing_ = false;
   // Between yaw-search passes the command glides back to the spiral's start at kPassReturnSpeed.
