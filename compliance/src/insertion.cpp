@@ -299,6 +299,11 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
 
 namespace {
 constexpr double kYawSlewRadPerS = 0.25;
+// False finds a hop search may return from: each find's yaw probes count (the spiral timeout
+// bounds the search in any case).
+constexpr int kMaxHopResumes = 30;
+// The hop search lands at the contact speed over the last this much above the face.
+constexpr double kHopSlowZoneM = 0.0003;
 constexpr double kPassReturnSpeed = 0.005;  // m/s, below the spiral's capped path speed
 }  // namespace
 
@@ -432,6 +437,10 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     hop_face_axial_ = 0.0;
     hop_face_depth_ = 0.0;
     hop_moved_ = 0.0;
+    hop_probe_ = 0;
+    hop_probing_ = false;
+    hop_turn_pending_ = false;
+    hop_search_t0_ = t;
     enter(Phase::SpiralSearch, t);
     return;
   }
@@ -537,7 +546,9 @@ void InsertionController::stepGuidedSearch(double t, const Eigen::Vector3d& p, d
     abort(AbortReason::HoleNotFound, "search reached its maximum radius without finding the hole" + passesText(), t);
     return;
   }
-  if (t - phase_t0_ > params_.spiral_timeout_s) {
+  // The hop search's returns from false finds (its yaw probes) restart the phase clock: its
+  // timeout counts from the search's start.
+  if (t - (hopping() ? hop_search_t0_ : phase_t0_) > params_.spiral_timeout_s) {
     abort(AbortReason::PhaseTimeout, "search timed out", t);
     return;
   }
@@ -605,18 +616,47 @@ Eigen::Vector3d InsertionController::guidedPoint() const {
   return search_centre_ + guided_radius_ * (turn * guided_u_);
 }
 
+void InsertionController::startYawProbe() {
+  // Turns 0 (the find itself), +a, -a, +2a, -2a from the yaw at the find; then back to the pass's
+  // angle and on along the spiral.
+  if (params_.hop_yaw_probe_rad <= 0.0) return;
+  if (hop_probe_ == 0) {
+    hop_probe_yaw_ = yaw_cmd_;
+    hop_pass_yaw_ = yaw_slew_target_;
+  }
+  ++hop_probe_;
+  // The turn waits for the lift (it starts in the air: turned while still down on a boss, the
+  // sleeve was loaded past the force limit).
+  hop_turn_pending_ = true;
+  if (hop_probe_ > 4) {
+    hop_probe_ = 0;
+    hop_probing_ = false;
+    hop_turn_target_ = hop_pass_yaw_;
+    return;
+  }
+  const double k = std::ceil(hop_probe_ / 2.0) * (hop_probe_ % 2 == 1 ? 1.0 : -1.0);
+  hop_turn_target_ = hop_probe_yaw_ + k * params_.hop_yaw_probe_rad;
+  hop_probing_ = true;
+}
+
 void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double depth, double axial_force) {
   const double speed = params_.approach_speed_mps * dt_;
   const double b = params_.guided_pitch_m / (2.0 * M_PI);
   Eigen::Vector3d lateral = guidedPoint();
   switch (hop_stage_) {
     case HopStage::Lift:
-      spiral_axial_ = std::max(spiral_axial_ - speed, hop_face_axial_ - params_.hop_lift_m);
+      // Away from the face at twice the contact speed: nothing to meet on the way up.
+      spiral_axial_ = std::max(spiral_axial_ - 2.0 * speed, hop_face_axial_ - params_.hop_lift_m);
       // Off the face (the command up and the push gone): move.
       if (spiral_axial_ <= hop_face_axial_ - params_.hop_lift_m && axial_force < params_.spiral_release_force_n)
         hop_stage_ = HopStage::Move;
       break;
     case HopStage::Move:
+      if (hop_turn_pending_) {
+        yaw_slew_target_ = hop_turn_target_;
+        yaw_slewing_ = true;
+        hop_turn_pending_ = false;
+      }
       if (pass_transition_) {
         // To the next yaw pass's start, in the air, while the tool turns.
         const Eigen::Vector3d target = search_centre_ + params_.spiral_start_radius_m * guided_u_;
@@ -628,6 +668,9 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
           pass_transition_ = false;
           hop_stage_ = HopStage::Descend;
         }
+      } else if (hop_probing_) {
+        // Back onto the same spot, turned: land once the turn is done.
+        if (!yaw_slewing_) hop_stage_ = HopStage::Descend;
       } else {
         // An offset left by a return from the insertion (a false find) fades while in the air.
         const double fade = kPassReturnSpeed * dt_;
@@ -641,7 +684,7 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
         guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
         hop_moved_ += ds;
         lateral = guidedPoint();
-        if (hop_moved_ >= params_.guided_pitch_m - 1e-12) {
+        if (hop_moved_ >= params_.guided_pitch_m - 1e-12 && !yaw_slewing_) {
           hop_moved_ = 0.0;
           hop_stage_ = HopStage::Descend;
         }
@@ -652,17 +695,22 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
         // Back on something: the servo lags, so take the command back to where the part is.
         spiral_axial_ = v_.dot(p - search_centre_);
         if (depth - hop_face_depth_ > params_.hop_found_drop_m) {
+          if (!hop_probing_) hop_probe_ = 0;  // a new spot: its own probes
           result_.spiral_radius_at_find_m = guided_radius_;
           enterImpedance(t, depth);
           return;
         }
-        // The face: follow its height (tilt, grasp), then hop on.
+        // The face: follow its height (tilt, grasp), then hop on (a probe that landed on the face
+        // is followed by the next probe).
         hop_face_depth_ += 0.5 * (depth - hop_face_depth_);
         hop_face_axial_ = spiral_axial_;
         hop_stage_ = HopStage::Lift;
+        if (hop_probing_) startYawProbe();
         break;
       }
-      spiral_axial_ += speed;
+      // Down at twice the contact speed to kHopSlowZoneM above the last landing on the face,
+      // then at the contact speed (the same force overshoot as the linear search's).
+      spiral_axial_ += spiral_axial_ < hop_face_axial_ - kHopSlowZoneM ? 2.0 * speed : speed;
       break;
   }
   if (pass_transition_) {
@@ -694,16 +742,18 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
   // and has met a step of the counterpart, which the impedance law has to push through.
   if (guided() && spiral_ != nullptr && t - seat_since_ >= params_.guided_resume_time_s &&
       depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
-      guided_resumes_ < 5) {
+      guided_resumes_ < (hopping() ? kMaxHopResumes : 5)) {
     ++guided_resumes_;
     // The search's axial offset takes over where the insertion left the command: no jump.
     spiral_axial_ = (p_cmd_ - search_centre_).dot(v_);
     spiral_lateral_ =
         p_cmd_ - search_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
     // A hop search lifts off from here to its lift above the face (not above this dip: a D-sub's
-    // sleeve caught 0.5 mm down its boss was dragged across it) and hops on.
+    // sleeve caught 0.5 mm down its boss was dragged across it) and hops on, first back onto this
+    // spot turned by the yaw probes.
     hop_stage_ = HopStage::Lift;
     hop_moved_ = 0.0;
+    if (hopping()) startYawProbe();
     enter(Phase::SpiralSearch, t);
     return;
   }

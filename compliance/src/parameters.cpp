@@ -72,6 +72,7 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"guided_resume_time_s", &P::guided_resume_time_s, 0.01, 10.0},
       {"hop_lift_m", &P::hop_lift_m, 0.0, 0.005},
       {"hop_found_drop_m", &P::hop_found_drop_m, 1e-5, 0.005},
+      {"hop_yaw_probe_rad", &P::hop_yaw_probe_rad, 0.0, 0.1},
   };
   return table;
 }

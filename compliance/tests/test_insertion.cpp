@@ -820,5 +820,43 @@ TEST(InsertionHop, LandingBelowTheFaceIsAFind) {
   }
 }
 
+TEST(InsertionHop, YawProbesTurnAtAFalseFindUntilThePinsLineUp) {
+  // A sleeve's recess (0.3 mm) that the part drops into at any yaw, with the pins' bores below it
+  // open only within 0.3 deg of +0.57 deg: the first find stalls on the recess floor. With the
+  // yaw probes the search lands there again turned +0.57 deg and goes in; without them it hops on
+  // along the spiral and never gets in.
+  for (const double probe : {0.0, 0.01}) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    const Eigen::Matrix3d R_start = arm.state().T_world_tcp.linear();
+    const Eigen::Vector2d spot = start.head<2>() + Eigen::Vector2d(0.0008, 0.0);
+    arm.setWrench([&](const Eigen::Vector3d& p) {
+      double floor_z = start.z() - kApproach;
+      if ((p.head<2>() - spot).norm() < 0.0005) {
+        const bool lined_up = std::abs(yawAboutV(arm.state().T_world_tcp, R_start) - 0.01) < 0.005;
+        floor_z -= lined_up ? kDepth : 0.0003;
+      }
+      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+    });
+    InsertionParameters params;
+    params.strategy = Strategy::Guided;
+    params.hop_lift_m = 0.001;
+    params.hop_yaw_probe_rad = probe;
+    params.guided_pitch_m = 0.0004;
+    params.spiral_max_radius_m = 0.0015;
+    params.impedance_timeout_s = 3.0;
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    while (!c.finished() && arm.cycles() < 50000) arm.apply(c.step(arm.state()));
+    if (probe > 0.0) {
+      ASSERT_TRUE(c.result().success) << abortReasonName(c.result().reason) << ": " << c.result().message;
+      EXPECT_NEAR(c.result().final_yaw_rad, 0.01, 0.005);
+      EXPECT_LT((arm.state().T_world_tcp.translation().head<2>() - spot).norm(), 0.0005);
+    } else {
+      EXPECT_FALSE(c.result().success) << "never turned, never in";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace twinsert::compliance

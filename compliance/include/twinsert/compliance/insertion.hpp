@@ -172,6 +172,10 @@ struct InsertionParameters {
   // preload, more on an edge) makes it crawl or wedge; a hop drags nothing.
   double hop_lift_m = 0.0;
   double hop_found_drop_m = 0.00015;
+  // After a false find the hop search first lands again on the same spot with the tool turned by
+  // ±hop_yaw_probe_rad, then ±2 × that, from the yaw it had there (a D-sub's sleeve drops over its
+  // boss before its pins line up with their bores; 0: on along the spiral at once).
+  double hop_yaw_probe_rad = 0.0;
 };
 
 // What the plan says about the insertion, in the world frame. No ground truth: these are the
@@ -268,12 +272,20 @@ class InsertionController {
   bool hopping() const { return guided() && params_.hop_lift_m > 0.0; }
   // One cycle of the hop search (after the found, radius and timeout checks).
   void stepHop(double t, const Eigen::Vector3d& p, double depth, double axial_force);
+  void startYawProbe();                 // the next yaw probe at the current find, or back to the spiral
   Eigen::Vector3d guidedPoint() const;  // the guided spiral's point at (guided_theta_, guided_radius_)
   enum class HopStage { Lift, Move, Descend };
   HopStage hop_stage_ = HopStage::Lift;
-  double hop_face_axial_ = 0.0;  // axial command offset of the last face contact
-  double hop_face_depth_ = 0.0;  // running measured depth of the face contacts
-  double hop_moved_ = 0.0;       // path length moved in this hop
+  double hop_face_axial_ = 0.0;    // axial command offset of the last face contact
+  double hop_face_depth_ = 0.0;    // running measured depth of the face contacts
+  double hop_moved_ = 0.0;         // path length moved in this hop
+  int hop_probe_ = 0;              // yaw probes done at the current find (0: none pending)
+  double hop_probe_yaw_ = 0.0;     // the yaw at the find the probes turn from
+  double hop_pass_yaw_ = 0.0;      // the pass's angle, restored after the probes
+  bool hop_probing_ = false;       // this hop lands on the same spot, turned
+  bool hop_turn_pending_ = false;  // a turn to hop_turn_target_ starts once in the air
+  double hop_turn_target_ = 0.0;
+  double hop_search_t0_ = 0.0;  // when the hop search began (its timeout spans the returns)
 
   // Turns the commanded orientation with the torque about v (yaw compliance); no-op when off.
   void complyYaw(const Eigen::Vector3d& torque_world_at_tcp);
