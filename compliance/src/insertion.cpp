@@ -346,14 +346,18 @@ void InsertionController::holdPreload(double axial_force) {
   spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
 }
 
+bool InsertionController::glideTowards(const Eigen::Vector3d& target) {
+  const Eigen::Vector3d d = target - transition_point_;
+  const double step = kPassReturnSpeed * dt_;
+  transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(transition_point_ + d.normalized() * step);
+  return transition_point_ == target;
+}
+
 void InsertionController::glideStep(const Eigen::Vector3d& pass_start, double axial_force) {
   // In the plane through the start pose: the glide is lateral, the preload's admittance axial.
   const double height = v_.dot(pass_start - p_start_);
   const Eigen::Vector3d target = pass_start - v_ * height;
-  const Eigen::Vector3d d = target - transition_point_;
-  const double step = kPassReturnSpeed * dt_;
-  transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(transition_point_ + d.normalized() * step);
-  if (transition_point_ == target && !yaw_slewing_) pass_transition_ = false;
+  if (glideTowards(target) && !yaw_slewing_) pass_transition_ = false;
   holdPreload(axial_force);
   p_cmd_ = transition_point_ + v_ * (height + spiral_axial_);
 }
@@ -658,13 +662,9 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
         hop_turn_pending_ = false;
       }
       if (pass_transition_) {
-        // To the next yaw pass's start, in the air, while the tool turns.
-        const Eigen::Vector3d target = search_centre_ + params_.spiral_start_radius_m * guided_u_;
-        const Eigen::Vector3d from = transition_point_ - v_ * v_.dot(transition_point_ - search_centre_);
-        const Eigen::Vector3d d = target - from;
-        const double step = kPassReturnSpeed * dt_;
-        transition_point_ = d.norm() <= step ? target : Eigen::Vector3d(from + d.normalized() * step);
-        if (transition_point_ == target && !yaw_slewing_) {
+        // To the next yaw pass's start, in the air (in the search's plane), while the tool turns.
+        transition_point_ -= v_ * v_.dot(transition_point_ - search_centre_);
+        if (glideTowards(search_centre_ + params_.spiral_start_radius_m * guided_u_) && !yaw_slewing_) {
           pass_transition_ = false;
           hop_stage_ = HopStage::Descend;
         }

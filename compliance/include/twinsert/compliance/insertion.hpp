@@ -313,6 +313,8 @@ class InsertionController {
   void clampLateralOffset(const Eigen::Vector3d& reference);
   void backOffIfWedged(double force_norm);
   Eigen::Vector3d transition_point_ = Eigen::Vector3d::Zero();
+  // Moves transition_point_ towards `target` at kPassReturnSpeed; true once there.
+  bool glideTowards(const Eigen::Vector3d& target);
   // One cycle of the glide to the next pass's start point (ends the transition once there and
   // turned), with the search's axial preload held.
   void glideStep(const Eigen::Vector3d& pass_start, double axial_force);
