@@ -582,7 +582,7 @@ void InsertionController::stepGuidedSearch(double t, const Eigen::Vector3d& p, d
     guided_theta_ += ds / std::sqrt(r * r + b * b);
     guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
   }
-  const Eigen::Vector3d lateral = search_centre_ + guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+  const Eigen::Vector3d lateral = guidedPoint();
   backOffIfWedged(force.norm());
   holdPreload(axial_force);
   // Wrench guidance: a part caught on the hole's edge is pushed by the wall towards the hole; the

@@ -165,7 +165,8 @@ struct InsertionParameters {
   double guided_resume_time_s = 0.3;
   // Hop search (guided only; 0: off, the search slides): instead of dragging the part over the
   // face under the preload, the search lifts it hop_lift_m, moves it guided_pitch_m along the
-  // spiral in the air, and lowers it at approach_speed_mps until the contact force is back. A
+  // spiral in the air, and lowers it (at twice approach_speed_mps to 0.3 mm above the face, then
+  // at approach_speed_mps) until the contact force is back. The lift is at twice the speed too. A
   // contact hop_found_drop_m or more below the face's running contact depth is a find (the
   // part has dropped into a chamfer or over its counterpart), and so is sinking past
   // hole_found_drop_m without contact. At high friction the slide's drag (μ up to 0.8 × the
