@@ -196,6 +196,11 @@ TEST(Insertion, SpiralPathSpeedCapKeepsThePointsAndLimitsTheSpeed) {
   EXPECT_LT((p_fast - p_capped).norm(), 1e-12);
 }
 
+// The push of a floor at height floor_z on a TCP at p (the contact stiffness of surfaceWithHole).
+Eigen::Vector3d floorPush(const Eigen::Vector3d& p, double floor_z) {
+  return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+}
+
 TEST(Insertion, FindsAnOffsetHoleAndInsertsToFullDepth) {
   ScriptedArm arm;
   const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
@@ -691,7 +696,7 @@ TEST(Insertion, FalseFindResumesTheSpiral) {
       double floor_z = start.z() - kApproach;
       if ((p.head<2>() - pocket).norm() < 0.0004) floor_z -= 0.0012;
       if ((p.head<2>() - hole).norm() < 0.0004) floor_z -= kDepth;
-      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+      return floorPush(p, floor_z);
     });
     InsertionParameters params;
     params.spiral_resume_time_s = resume_s;
@@ -788,6 +793,16 @@ TEST(InsertionHop, SearchMovesOnlyInTheAirAndFindsTheHole) {
   }
 }
 
+// The guided hop search over a small area: 1 mm lift, 0.4 mm pitch, 1.5 mm radius.
+InsertionParameters hopSearchParams() {
+  InsertionParameters params;
+  params.strategy = Strategy::Guided;
+  params.hop_lift_m = 0.001;
+  params.guided_pitch_m = 0.0004;
+  params.spiral_max_radius_m = 0.0015;
+  return params;
+}
+
 TEST(InsertionHop, LandingBelowTheFaceIsAFind) {
   // A 0.3 mm deep recess (a sleeve dropping over its boss, a chamfer) in a face the part cannot
   // sink into further: a landing that much below the face's contact depth ends the search there.
@@ -798,14 +813,10 @@ TEST(InsertionHop, LandingBelowTheFaceIsAFind) {
     arm.setWrench([=](const Eigen::Vector3d& p) {
       double floor_z = start.z() - kApproach;
       if ((p.head<2>() - recess).norm() < 0.0005) floor_z -= 0.0003;
-      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+      return floorPush(p, floor_z);
     });
-    InsertionParameters params;
-    params.strategy = Strategy::Guided;
-    params.hop_lift_m = 0.001;
+    InsertionParameters params = hopSearchParams();
     params.hop_found_drop_m = found_drop;
-    params.guided_pitch_m = 0.0004;
-    params.spiral_max_radius_m = 0.0015;
     InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
     c.start(arm.state());
     while (c.phase() == Phase::LinearSearch) arm.apply(c.step(arm.state()));
@@ -836,14 +847,10 @@ TEST(InsertionHop, YawProbesTurnAtAFalseFindUntilThePinsLineUp) {
         const bool lined_up = std::abs(yawAboutV(arm.state().T_world_tcp, R_start) - 0.01) < 0.005;
         floor_z -= lined_up ? kDepth : 0.0003;
       }
-      return Eigen::Vector3d(0, 0, p.z() < floor_z ? 2e4 * (floor_z - p.z()) : 0.0);
+      return floorPush(p, floor_z);
     });
-    InsertionParameters params;
-    params.strategy = Strategy::Guided;
-    params.hop_lift_m = 0.001;
+    InsertionParameters params = hopSearchParams();
     params.hop_yaw_probe_rad = probe;
-    params.guided_pitch_m = 0.0004;
-    params.spiral_max_radius_m = 0.0015;
     params.impedance_timeout_s = 3.0;
     InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
     c.start(arm.state());
