@@ -233,34 +233,45 @@ TEST(InsertionTrials, ErrorModelIsSetByNameAndBadValuesAreRefusedByName) {
   EXPECT_NEAR(m.hole_yaw_max_rad, 0.5 * M_PI / 180.0, 1e-15) << "a refused value leaves the model as it was";
 }
 
-// The issue's end-to-end test: each assembly, with its parameter file and the paper's strategy,
-// inserts from a hole 1.5 mm off, sensor noise on; the twin's ground truth (after the hand lets
-// go) agrees, and the peak force stays under the limit.
-class AssemblyFromAnOffset : public testing::TestWithParam<std::string> {};
-
-TEST_P(AssemblyFromAnOffset, InsertsAndTheTwinAgrees) {
+// The issue's end-to-end test: each assembly, with its parameter file, inserts from a hole 1.5 mm
+// off, sensor noise on; the twin's ground truth (after the hand lets go) agrees, and the peak
+// force stays under the limit. Both strategies, each with its section of the file.
+void expectInsertsFromAnOffset(const std::string& assembly, const char* strategy) {
   const InsertionTask task =
-      taskFromAssembly(cell(), core::loadAssembly(std::string(TWINSERT_ASSETS_DIR "/parts/") + GetParam()));
+      taskFromAssembly(cell(), core::loadAssembly(std::string(TWINSERT_ASSETS_DIR "/parts/") + assembly));
   TrialOptions options;
   compliance::applyInsertionParameterFile(
-      options.params, compliance::insertionParameterFileFor(TWINSERT_ASSETS_DIR "/compliance", GetParam()), "paper");
+      options.params, compliance::insertionParameterFileFor(TWINSERT_ASSETS_DIR "/compliance", assembly), strategy);
   options.errors.hole_position_sigma_m = 0.0;
   options.errors.hole_position_bias_m = 0.0015 * Eigen::Vector2d(std::cos(0.5), std::sin(0.5));
   options.errors.hole_yaw_max_rad = 0.0;
   options.errors.hole_tilt_max_rad = 0.0;
   const TrialOutcome o = runTrial(cell(), task, options, 7);
-  EXPECT_TRUE(o.success) << GetParam() << ": " << o.failure << " " << o.controller.message;
+  EXPECT_TRUE(o.success) << assembly << " " << strategy << ": " << o.failure << " " << o.controller.message;
   EXPECT_GT(o.controller.phase_time_s[1], 0.0) << "the hole was searched for";
   EXPECT_LT(o.controller.peak_force_n, options.params.force_limit_n);
   EXPECT_LT(o.true_depth_short_m, task.depth_tolerance_m + task.fit_allowance_m);
   EXPECT_LE(o.true_fit_excess_m, task.fit_allowance_m);
 }
 
-// Not dsub25: from this offset its sleeve catches the boss's rim and the search trips the 40 N
-// force limit (43 N), as in 30-40% of its benchmark trials (docs/benchmarks.md); issue 5 stays
-// open on it.
+class AssemblyFromAnOffset : public testing::TestWithParam<std::string> {};
+TEST_P(AssemblyFromAnOffset, InsertsAndTheTwinAgrees) { expectInsertsFromAnOffset(GetParam(), "paper"); }
+
+// Not dsub25 with the paper's strategy: from this offset its sleeve catches the boss's rim and the
+// sliding search trips the 40 N force limit (43 N), as in a fifth of its benchmark trials
+// (docs/benchmarks.md). The guided files turn on the hop search for dsub25 and the power plug, so
+// those two cases run it end to end. Not the vacuum tube with the guided strategy: at this offset
+// its tube ends at full depth wedged, beyond its fit by the twin's wall penetration (0.10 mm
+// against a 0.05 mm allowance), its failure in 4% of the benchmark's guided trials; and 0.00004 mm
+// of offset decides it (at 1.3164, 0.7191 mm it succeeds), so it is no stable case for a test.
 INSTANTIATE_TEST_SUITE_P(PartLibrary, AssemblyFromAnOffset,
                          testing::Values("manifold", "power_plug", "usb_a", "rj45", "vacuum_tube"),
+                         [](const testing::TestParamInfo<std::string>& i) { return i.param; });
+
+class GuidedAssemblyFromAnOffset : public testing::TestWithParam<std::string> {};
+TEST_P(GuidedAssemblyFromAnOffset, InsertsAndTheTwinAgrees) { expectInsertsFromAnOffset(GetParam(), "guided"); }
+INSTANTIATE_TEST_SUITE_P(PartLibrary, GuidedAssemblyFromAnOffset,
+                         testing::Values("manifold", "power_plug", "usb_a", "rj45", "dsub25"),
                          [](const testing::TestParamInfo<std::string>& i) { return i.param; });
 
 TEST(InsertionTaskGrasp, FingersClearTheCounterpartWhenFullyInserted) {
