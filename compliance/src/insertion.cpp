@@ -319,6 +319,16 @@ void InsertionController::clampLateralOffset(const Eigen::Vector3d& reference) {
   if (total.norm() > radius) spiral_lateral_ = total * (radius / total.norm()) - from_centre;
 }
 
+void InsertionController::followLateralForce(double gain_mps_per_n, const Eigen::Vector3d& force_beyond_band) {
+  // With the part in a chamfer or bore the lateral contact is stiff (about 10^5 N/m), and an
+  // admittance step of gain × force × dt then overshoots: at 2 mm/s per N and 8 ms the loop gain is
+  // above 2 and the offset swings ±0.5 mm a cycle, the force ±30 N. The speed cap bounds the step.
+  Eigen::Vector3d step = gain_mps_per_n * force_beyond_band * dt_;
+  const double max_step = params_.spiral_lateral_max_speed_mps * dt_;
+  if (max_step > 0.0 && step.norm() > max_step) step *= max_step / step.norm();
+  spiral_lateral_ += step;
+}
+
 void InsertionController::backOffIfWedged(double force_norm) {
   // Wedged in the opening (a rim caught at a wrong yaw): lift out of it before the force limit,
   // once per wedge (again only after the part has pressed back down to the contact force).
@@ -525,10 +535,9 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
   // Axial admittance keeps a light preload, so the peg drops when it passes over the hole.
   backOffIfWedged(force.norm());
   holdPreload(axial_force);
-  spiral_lateral_ += params_.spiral_lateral_admittance_mps_per_n *
+  followLateralForce(params_.spiral_lateral_admittance_mps_per_n,
                      deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
-                                                      : std::max(params_.spiral_lateral_dead_band_n, edge_bound)) *
-                     dt_;
+                                                      : std::max(params_.spiral_lateral_dead_band_n, edge_bound)));
   clampLateralOffset(lateral);
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }
@@ -589,10 +598,9 @@ void InsertionController::stepGuidedSearch(double t, const Eigen::Vector3d& p, d
   // admittance follows that push while the reference waits.
   // Only the part of the lateral force that friction cannot explain is followed: friction drags
   // against the motion and following it would only slow the search.
-  spiral_lateral_ += params_.guided_lateral_admittance_mps_per_n *
+  followLateralForce(params_.guided_lateral_admittance_mps_per_n,
                      deadBand(lateral_force, dip_hold ? params_.spiral_lateral_dead_band_n
-                                                      : std::max(params_.spiral_lateral_dead_band_n, friction_bound)) *
-                     dt_;
+                                                      : std::max(params_.spiral_lateral_dead_band_n, friction_bound)));
   clampLateralOffset(lateral);
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
 }

@@ -32,6 +32,7 @@ const std::vector<NumericParameterInfo>& numericInsertionParameters() {
       {"spiral_admittance_mps_per_n", &P::spiral_admittance_mps_per_n, 0.0, 0.01},
       {"spiral_lateral_admittance_mps_per_n", &P::spiral_lateral_admittance_mps_per_n, 0.0, 0.01},
       {"spiral_lateral_dead_band_n", &P::spiral_lateral_dead_band_n, 0.0, 50.0},
+      {"spiral_lateral_max_speed_mps", &P::spiral_lateral_max_speed_mps, 0.0, 0.1},
       {"spiral_release_force_n", &P::spiral_release_force_n, 0.0, 100.0},
       {"hole_found_drop_m", &P::hole_found_drop_m, 0.0, 0.01},
       {"hole_found_depth_m", &P::hole_found_depth_m, 0.0, 0.02},

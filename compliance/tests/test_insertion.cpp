@@ -573,6 +573,51 @@ TEST(Insertion, LateralAdmittanceStaysInsideTheSearchRadius) {
   }
 }
 
+TEST(Insertion, LateralSpeedCapStopsTheAdmittanceOscillatingInAStiffBore) {
+  // The part in a bore: a lateral wall of 2e5 N/m round a centre 0.1 mm from the start, with the
+  // spiral's reference all but still, so what moves is the admittance. At the files' 2 mm/s per N
+  // and 8 ms its loop gain is 3.2, beyond the 2 at which a discrete integrator overshoots (in the
+  // twin: the manifold's and rj45's guided force-limit aborts, the offset swinging ±0.5 mm a cycle).
+  // Uncapped, the swing grows until the force limit trips; capped at 10 mm/s, the wall centres
+  // the part and the force settles inside the dead band.
+  struct Outcome {
+    AbortReason reason;
+    double settled_lateral_n;  // largest lateral force from 0.2 s into the search
+  };
+  auto run = [](double cap_mps) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    auto surface = surfaceWithHole(start, start.head<2>() + Eigen::Vector2d(0.05, 0.0), 0.0004);
+    const Eigen::Vector2d centre = start.head<2>() + Eigen::Vector2d(0.0001, 0.0);
+    arm.setWrench([&](const Eigen::Vector3d& p) {
+      Eigen::Vector3d f = surface(p);
+      if (f.z() > 0) f.head<2>() = -2e5 * (p.head<2>() - centre);
+      return f;
+    });
+    InsertionParameters params;
+    params.spiral_lateral_admittance_mps_per_n = 0.002;
+    params.spiral_lateral_max_speed_mps = cap_mps;
+    params.spiral_step_time_s = 100.0;
+    params.spiral_timeout_s = 1.5;
+    params.force_limit_n = 300.0;  // the wall's first push is 60 N (the reference starts 0.3 mm off)
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    c.start(arm.state());
+    double search_t0 = -1.0, settled = 0.0;
+    while (!c.finished() && arm.cycles() < 50000) {
+      arm.apply(c.step(arm.state()));
+      const TraceSample& s = c.trace().back();
+      if (s.phase != Phase::SpiralSearch) continue;
+      if (search_t0 < 0.0) search_t0 = s.t_s;
+      if (s.t_s - search_t0 > 0.2) settled = std::max(settled, s.force_world.head<2>().norm());
+    }
+    return Outcome{c.result().reason, settled};
+  };
+  const Outcome uncapped = run(0.0), capped = run(0.01);
+  EXPECT_EQ(uncapped.reason, AbortReason::ForceLimit) << "uncapped, the admittance overshoots";
+  EXPECT_EQ(capped.reason, AbortReason::PhaseTimeout) << "capped, the search goes on until its timeout";
+  EXPECT_LT(capped.settled_lateral_n, InsertionParameters{}.spiral_lateral_dead_band_n + 0.1);
+}
+
 TEST(Insertion, RetractGivesWayToTheWallThatTrippedTheAbort) {
   // A sideways push growing with the depth (50 N at 1 mm) trips the force limit. Straight out, the
   // retract keeps its line under that load; with the lateral admittance it also moves along the

@@ -68,6 +68,9 @@ struct InsertionParameters {
   // guides the peg instead of loading the grasp.
   double spiral_lateral_admittance_mps_per_n = 0.0005;
   double spiral_lateral_dead_band_n = 2.0;
+  // The admittance's lateral speed cap, both strategies (0: none): in a chamfer or bore the
+  // contact is stiff enough that an uncapped step overshoots and the offset oscillates.
+  double spiral_lateral_max_speed_mps = 0.0;
   // The paper's criterion: the hole is found when the contact force falls below a threshold. A dip
   // in force pauses the spiral where it is; the hole counts as found once the peg has also sunk by
   // hole_found_drop_m (so a noise dip cannot end the search), and the spiral resumes if the force
@@ -312,6 +315,8 @@ class InsertionController {
   bool pass_transition_ = false;
   bool backed_off_ = false;  // lifted off a wedge; rearmed once the force has fallen
   void clampLateralOffset(const Eigen::Vector3d& reference);
+  // The search's lateral admittance: offset += gain × force × dt, at most spiral_lateral_max_speed_mps.
+  void followLateralForce(double gain_mps_per_n, const Eigen::Vector3d& force_beyond_band);
   void backOffIfWedged(double force_norm);
   Eigen::Vector3d transition_point_ = Eigen::Vector3d::Zero();
   // Moves transition_point_ towards `target` at kPassReturnSpeed; true once there.
