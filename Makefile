@@ -4,7 +4,7 @@ BUILD_TYPE ?= Release
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 CMAKE_FLAGS ?=
 
-.PHONY: all deps configure build test bench demo fuzz format tidy clean
+.PHONY: all deps configure build test bench demo demo-ur fuzz format tidy clean
 
 all: build
 
@@ -25,8 +25,13 @@ test: build
 bench: build
 	./scripts/run-benchmarks.sh $(BUILD_DIR)
 
+# BACKEND=ur runs demo-ur: the same job over the UR protocols against the emulated cell.
+BACKEND ?= twin
 demo: build
-	./scripts/demo.sh $(BUILD_DIR)
+	@if [ "$(BACKEND)" = ur ]; then ./scripts/demo-ur.sh $(BUILD_DIR); else ./scripts/demo.sh $(BUILD_DIR); fi
+
+demo-ur: build
+	./scripts/demo-ur.sh $(BUILD_DIR)
 
 # Every libFuzzer target for FUZZ_SECONDS each, in a clang-only build (TWINSERT_BUILD_FUZZ); the
 # corpora grow in build-fuzz/runs/<target>/corpus across runs. `make test` runs them for 15 s.

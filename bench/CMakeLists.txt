@@ -39,3 +39,8 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_server.cpp AND TARGET twinsert::load
   target_compile_definitions(bench_server PRIVATE TWINSERT_SERVER_EXE="$<TARGET_FILE:twinsert-server>")
   add_dependencies(bench_server twinsert-server)
 endif()
+# bench_ur: the UR protocols and UrCell against twinsert-ursim (built when the emulator is).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_ur.cpp AND TARGET twinsert_ursim)
+  twinsert_add_benchmark(bench_ur bench_ur.cpp)
+  target_link_libraries(bench_ur PRIVATE twinsert::ur twinsert_ursim twinsert::core)
+endif()

@@ -21,7 +21,8 @@ add_library(twinsert_server
   src/session.cpp
   src/planning_methods.cpp
   src/planning_service.cpp
-  src/plan_request.cpp)
+  src/plan_request.cpp
+  src/ur_backend.cpp)
 add_library(twinsert::server ALIAS twinsert_server)
 target_include_directories(twinsert_server PUBLIC include)
 target_include_directories(twinsert_server SYSTEM PUBLIC ${ASIO_INCLUDE_DIR})
@@ -30,13 +31,13 @@ target_compile_definitions(twinsert_server
   PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}" TWINSERT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(twinsert_server
   PUBLIC twinsert::protocol twinsert::core twinsert::compliance twinsert::planning_tamp Threads::Threads
-  PRIVATE twinsert_warnings)
+  PRIVATE twinsert_warnings twinsert::ur)
 
 # The twin backend is built when twin/ is part of the build (its target is defined before server/).
 if(TARGET twinsert::twin)
-  target_sources(twinsert_server PRIVATE src/twin_backend.cpp)
+  target_sources(twinsert_server PRIVATE src/twin_backend.cpp src/mirror_backend.cpp)
   target_compile_definitions(twinsert_server PRIVATE TWINSERT_SERVER_HAVE_TWIN)
-  target_link_libraries(twinsert_server PRIVATE twinsert::twin)
+  target_link_libraries(twinsert_server PRIVATE twinsert::twin twinsert::planning_collision)
 endif()
 
 add_executable(twinsert-server src/main.cpp)

@@ -12,3 +12,8 @@ add_test(NAME generated_urdf_is_reproducible
     -DCHECKED_IN=${TWINSERT_ASSETS_DIR}/robots/ur3_2f85.urdf
     -DOUT=${CMAKE_CURRENT_BINARY_DIR}/ur3_2f85.regenerated.urdf
     -P ${CMAKE_CURRENT_SOURCE_DIR}/compare_generated.cmake)
+
+# The physical backend against its emulator (built when the emulator is).
+if(TARGET twinsert_ursim AND TWINSERT_BUILD_TESTS)
+  add_subdirectory(ur_backend)
+endif()

@@ -169,4 +169,16 @@ std::string describeCell(const CellDescription& cell) {
   return os.str();
 }
 
+ArmLimits armLimitsOf(const ArmDescription& arm) {
+  ArmLimits lim;
+  for (int i = 0; i < 6; ++i) {
+    const Joint& j = arm.model->joint(arm.arm_joints[static_cast<size_t>(i)]);
+    lim.q_lower[i] = j.lower;
+    lim.q_upper[i] = j.upper;
+    lim.qd_max[i] = j.velocity_limit;
+  }
+  lim.gripper_width_max_m = arm.jaw_max_width;
+  return lim;
+}
+
 }  // namespace twinsert::core

@@ -4,6 +4,9 @@
 
 #include "twinsert/server/mock_cell.hpp"
 
+#include "twinsert/server/mirror_backend.hpp"
+#include "twinsert/server/ur_backend.hpp"
+
 #ifdef TWINSERT_SERVER_HAVE_TWIN
 #include "twinsert/server/twin_backend.hpp"
 #endif
@@ -13,6 +16,11 @@ namespace twinsert::server {
 protocol::Json Backend::reset(const protocol::ParamReader&) {
   throw protocol::ProtocolError(protocol::ErrorCode::NotSupported,
                                 "scene.reset is not supported on the " + kind() + " backend (twin only)");
+}
+
+void Backend::requestStartup(int) {
+  throw protocol::ProtocolError(protocol::ErrorCode::NotSupported,
+                                "cell.startup is not supported on the " + kind() + " backend (physical cell only)");
 }
 
 namespace {
@@ -33,14 +41,15 @@ class MockBackend final : public Backend {
 
 std::vector<std::string> availableBackends() {
 #ifdef TWINSERT_SERVER_HAVE_TWIN
-  return {"twin", "mock"};
+  return {"twin", "mock", "ur"};
 #else
-  return {"mock"};
+  return {"mock", "ur"};
 #endif
 }
 
 std::unique_ptr<Backend> makeBackend(const std::string& kind, const core::CellDescription& cell) {
   if (kind == "mock") return std::make_unique<MockBackend>(cell);
+  if (kind == "ur") return makeUrBackend(cell);
 #ifdef TWINSERT_SERVER_HAVE_TWIN
   if (kind == "twin") return makeTwinBackend(cell);
 #else
@@ -51,6 +60,20 @@ std::unique_ptr<Backend> makeBackend(const std::string& kind, const core::CellDe
   std::string names;
   for (const auto& n : availableBackends()) names += (names.empty() ? "" : ", ") + n;
   throw std::invalid_argument("unknown backend '" + kind + "'; available: " + names);
+}
+
+std::unique_ptr<Backend> makeMirror(std::unique_ptr<Backend> real, const core::CellDescription& cell,
+                                    const std::string& parts_dir, const MirrorOptions& options) {
+#ifdef TWINSERT_SERVER_HAVE_TWIN
+  const double period = real->cell().controlPeriod();
+  return makeMirroredBackend(std::move(real), makeTwinBackend(cell, period), parts_dir, options);
+#else
+  (void)real;
+  (void)cell;
+  (void)parts_dir;
+  (void)options;
+  throw std::invalid_argument("--mirror twin is not available in this build (twin/ was not built with the server)");
+#endif
 }
 
 }  // namespace twinsert::server

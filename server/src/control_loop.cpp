@@ -69,6 +69,7 @@ void ControlLoop::publish(double work_s) {
   snapshot_.has_ground_truth = backend_.hasGroundTruth();
   snapshot_.parts = parts_scratch_;
   snapshot_.missed_cycles = missed_;
+  snapshot_.extra = backend_.extraState();
   max_work_s_ = std::max(max_work_s_, work_s);
   snapshot_.max_cycle_work_s = max_work_s_;
   if (active_)
@@ -112,7 +113,8 @@ void ControlLoop::run() {
     if (!active_ && !stopping) {
       if (auto job = jobs_.takeNext()) {
         job_t0_ = backend_.cell().read(0).time_s;
-        watchdog_fired_ = false;
+        abort_.reset();
+        checked_step_ = -1;
         startJob(std::move(job));
       }
     }
@@ -124,7 +126,9 @@ void ControlLoop::run() {
 
     if (stopping && !active_) break;
 
-    if (realtime_ || !active_) {
+    if (backend_.pacedByCell()) {
+      deadline = Clock::now() + period;  // waitForNextCycle() followed the controller's clock
+    } else if (realtime_ || !active_) {
       const auto now = Clock::now();
       if (now > deadline) {
         // This cycle ended after its deadline: the robot would have missed a setpoint. Count it
@@ -245,12 +249,28 @@ void ControlLoop::startInsertion(const core::ArmState& state) {
   jobs_.setPhase(active_, std::string("insertion: ") + compliance::phaseName(last_phase_));
 }
 
-bool ControlLoop::watchdogExpired() {
-  if (!watchdog_fired_ && backend_.cell().read(0).time_s - job_t0_ > job_watchdog_s_) {
-    watchdog_fired_ = true;
+bool ControlLoop::abortRequested() {
+  if (abort_) return true;
+  if (backend_.cell().read(0).time_s - job_t0_ > job_watchdog_s_) {
+    abort_ = Abort{"watchdog_timeout", watchdogMessage()};
     log_.error("job_watchdog", "job", active_->id(), "limit_s", job_watchdog_s_);
+  } else if (auto fault = backend_.jobFault()) {
+    abort_ = Abort{fault->reason, fault->message + ": arms stopped"};
+    log_.error("job_backend_abort", "job", active_->id(), "reason", fault->reason, "message", fault->message);
   }
-  return watchdog_fired_;
+  return abort_.has_value();
+}
+
+std::string ControlLoop::withBackendReasons(std::string message) const {
+  if (backend_.connections().is_null()) return message;
+  std::string reasons;
+  for (int i = 0; i < static_cast<int>(backend_.description().arms.size()); ++i) {
+    const Backend::StartupProgress p = backend_.startupProgress(i);
+    if (!p.ready && !p.reason.empty())
+      reasons += (reasons.empty() ? "" : "; ") + backend_.description().arms[static_cast<std::size_t>(i)].name +
+                 " arm: " + p.reason;
+  }
+  return reasons.empty() ? message : message + " (" + reasons + ")";
 }
 
 std::string ControlLoop::watchdogMessage() const {
@@ -262,7 +282,22 @@ std::string ControlLoop::watchdogMessage() const {
 
 void ControlLoop::stepPlan(bool stopping) {
   core::Cell& cell = backend_.cell();
-  if (stopping || active_->cancel_requested || watchdogExpired()) executor_->requestStop();
+  if (stopping || active_->cancel_requested || abortRequested()) executor_->requestStop();
+  // Each motion is checked before its first command is sent: the executor starts the step it
+  // points at on this step() call.
+  if (!abort_ && !stopping && !active_->cancel_requested && !executor_->finished() &&
+      executor_->currentStep() != checked_step_) {
+    const int index = executor_->currentStep();
+    const auto& next = executor_->plan().steps.at(static_cast<std::size_t>(index));
+    const Backend::MotionVerdict v = backend_.checkMotion(index, next);
+    if (v.pending) return;  // the arms hold their targets while the check goes on
+    checked_step_ = index;
+    if (v.refusal) {
+      abort_ = Abort{"motion_refused", "step " + std::to_string(index) + " (" + next.label + "): " + *v.refusal};
+      log_.error("job_motion_refused", "job", active_->id(), "step", index, "why", *v.refusal);
+      executor_->requestStop();
+    }
+  }
   executor_->step(cell);
   if (executor_->currentStep() != executor_step_ && !executor_->finished()) {
     executor_step_ = executor_->currentStep();
@@ -284,11 +319,11 @@ void ControlLoop::stepPlan(bool stopping) {
     return;
   }
   JobState state = r.success ? JobState::Succeeded : JobState::Failed;
-  std::string message = r.success ? "plan executed" : r.failure_reason;
+  std::string message = r.success ? "plan executed" : withBackendReasons(r.failure_reason);
   if (r.stopped) {
-    if (watchdog_fired_) {
+    if (abort_) {
       state = JobState::Failed;
-      message = watchdogMessage();
+      message = abort_->message;
     } else if (stopping) {
       state = JobState::Interrupted;
       std::lock_guard lock(stop_mutex_);
@@ -299,10 +334,10 @@ void ControlLoop::stepPlan(bool stopping) {
     }
   }
   Json result{{"success", r.success},
-              {"reason", r.success         ? "none"
-                         : watchdog_fired_ ? "watchdog_timeout"
-                         : r.stopped       ? "stop_requested"
-                                           : "execution_failed"},
+              {"reason", r.success   ? std::string("none")
+                         : abort_    ? abort_->reason
+                         : r.stopped ? std::string("stop_requested")
+                                     : std::string("execution_failed")},
               {"execution", std::move(exec)},
               {"cycles", cycle_ + 1 - job_cycle_start_},
               {"missed_cycles", missed_ - job_missed_start_}};
@@ -327,7 +362,7 @@ void ControlLoop::stepJob(bool stopping) {
   }
   const int arm = active_->spec()->arm_index;
   core::Cell& cell = backend_.cell();
-  if (stopping || active_->cancel_requested || watchdogExpired()) controller_->requestStop();
+  if (stopping || active_->cancel_requested || abortRequested()) controller_->requestStop();
   const core::ArmCommand cmd = controller_->step(cell.read(arm));
   const core::WriteResult written = cell.write(arm, cmd);
   const auto& trace = controller_->trace();
@@ -341,7 +376,8 @@ void ControlLoop::stepJob(bool stopping) {
   if (!written.ok()) {
     (void)cell.write(arm, core::ArmCommand::stop());
     Json result{{"success", false}, {"reason", "backend_fault"}, {"message", written.message}};
-    jobs_.finish(active_, JobState::Failed, std::move(result), "backend rejected a command: " + written.message);
+    jobs_.finish(active_, JobState::Failed, std::move(result),
+                 withBackendReasons("backend rejected a command: " + written.message));
     log_.error("job_backend_fault", "job", active_->id(), "error", written.message);
     active_.reset();
     controller_.reset();
@@ -383,14 +419,14 @@ void ControlLoop::finishJob(bool stopping) {
     execution_result_ = nullptr;
   }
   JobState state = JobState::Failed;
-  std::string message = r.message;
+  std::string message = r.success ? r.message : withBackendReasons(r.message);
   if (r.success) {
     state = JobState::Succeeded;
   } else if (r.reason == compliance::AbortReason::StopRequested) {
-    if (watchdog_fired_) {
-      result["reason"] = "watchdog_timeout";
-      if (result.contains("insertion")) result["insertion"]["reason"] = "watchdog_timeout";
-      message = watchdogMessage();
+    if (abort_) {
+      result["reason"] = abort_->reason;
+      if (result.contains("insertion")) result["insertion"]["reason"] = abort_->reason;
+      message = abort_->message;
     } else if (stopping) {
       state = JobState::Interrupted;
       std::lock_guard lock(stop_mutex_);

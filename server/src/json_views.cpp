@@ -54,6 +54,8 @@ Json Server::Impl::cellState() const {
            {"max_cycle_work_s", s.max_cycle_work_s},
            {"active_job", s.active_job.empty() ? Json(nullptr) : Json(s.active_job)},
            {"arms", arms}};
+  if (s.extra.is_object())
+    for (const auto& [key, value] : s.extra.items()) out[key] = value;
   if (s.has_ground_truth) {
     Json parts = Json::object();
     for (const auto& p : s.parts) parts[p.name] = poseJson(p.T_world_part);
@@ -89,6 +91,7 @@ Json Server::Impl::describe() const {
               {"backend", backend->kind()},
               {"control_period_s", loop->controlPeriod()},
               {"arms", arms},
+              {"connections", backend->connections()},
               {"table", {{"top", poseJson(cell.table.T_world_top)}, {"size", vec(cell.table.size)}}},
               {"fixtures", fixtures},
               {"parts", backend->partNames()},

@@ -18,9 +18,15 @@ void usage(std::FILE* out) {
                "                       [--max-line BYTES] [--queue N] [--io-threads N]\n"
                "                       [--max-connections N] [--max-write-queue BYTES] [--line-timeout S]\n"
                "                       [--max-depth N] [--job-watchdog S]\n"
+               "                       [--mirror twin [--mirror-max-tcp M] [--mirror-max-force N]]\n"
                "  --listen      address to listen on (default 127.0.0.1:7420; port 0 = ephemeral).\n"
                "                A non-loopback address requires --token-file.\n"
                "  --realtime    pace the control loop to the wall clock (always true on a real cell).\n"
+               "  --backend ur  the physical UR3 cell; --cell names a cell file with a \"ur\" section per\n"
+               "                arm (docs/ur.md). cell.startup powers it on and starts the program.\n"
+               "  --mirror twin  (ur only) a twin follows the real cell, checks every planned motion\n"
+               "                against its scene first, and stops a job when real and twin diverge by\n"
+               "                more than --mirror-max-tcp metres (0.01) or --mirror-max-force N (40).\n"
                "  --log-level   debug|info|warn|error|off (default info); logs go to stderr.\n"
                "  --max-connections  clients at once (default 64); one more gets an error and is closed.\n"
                "  --max-write-queue  bytes of answers queued for a client that does not read before it\n"
@@ -47,18 +53,21 @@ std::size_t parseCount(const std::string& flag, const std::string& value) {
   return static_cast<std::size_t>(n);
 }
 
-double parseSeconds(const std::string& flag, const std::string& value) {
+// A positive finite number; `unit` words the error ("seconds", "metres").
+double parsePositive(const std::string& flag, const std::string& value, const char* unit) {
   std::size_t used = 0;
-  double s = 0.0;
+  double x = 0.0;
   try {
-    s = std::stod(value, &used);
+    x = std::stod(value, &used);
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used != value.size() || value.empty() || !(s > 0.0) || !std::isfinite(s))
-    throw std::invalid_argument(flag + " needs a positive number of seconds, got '" + value + "'");
-  return s;
+  if (used != value.size() || value.empty() || !(x > 0.0) || !std::isfinite(x))
+    throw std::invalid_argument(flag + " needs a positive number of " + unit + ", got '" + value + "'");
+  return x;
 }
+
+double parseSeconds(const std::string& flag, const std::string& value) { return parsePositive(flag, value, "seconds"); }
 
 }  // namespace
 
@@ -82,6 +91,12 @@ int main(int argc, char** argv) {
         listen = value();
       } else if (arg == "--backend") {
         options.backend = value();
+      } else if (arg == "--mirror") {
+        options.mirror = value();
+      } else if (arg == "--mirror-max-tcp") {
+        options.mirror_max_tcp_divergence_m = parsePositive(arg, value(), "metres");
+      } else if (arg == "--mirror-max-force") {
+        options.mirror_max_force_divergence_n = parsePositive(arg, value(), "newtons");
       } else if (arg == "--cell") {
         options.cell_file = value();
       } else if (arg == "--parts") {

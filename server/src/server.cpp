@@ -8,6 +8,7 @@
 
 #include "server_impl.hpp"
 #include "session.hpp"
+#include "twinsert/server/mirror_backend.hpp"
 
 #ifndef TWINSERT_ASSETS_DIR
 #define TWINSERT_ASSETS_DIR "assets"
@@ -94,6 +95,14 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
                                 " requires --token-file (mutating methods then need 'auth')");
   s.cell = core::loadCell(o.cell_file);
   s.backend = makeBackend(o.backend, s.cell);
+  if (!o.mirror.empty()) {
+    if (o.mirror != "twin") throw std::invalid_argument("--mirror takes 'twin', got '" + o.mirror + "'");
+    if (s.backend->kind() != "ur") throw std::invalid_argument("--mirror twin needs --backend ur");
+    MirrorOptions m;
+    m.max_tcp_divergence_m = o.mirror_max_tcp_divergence_m;
+    m.max_force_divergence_n = o.mirror_max_force_divergence_n;
+    s.backend = makeMirror(std::move(s.backend), s.cell, o.parts_dir, m);
+  }
   for (int i = 0; i < static_cast<int>(s.cell.arms.size()); ++i) s.limits.push_back(s.backend->cell().limits(i));
   s.jobs = std::make_unique<JobStore>(log, o.journal_dir, o.max_queue);
   s.loop = std::make_unique<ControlLoop>(*s.backend, *s.jobs, log, o.realtime, o.job_watchdog_s);

@@ -34,6 +34,7 @@ void registerServerMethods(Server::Impl& server) {
                 {"protocol_version", protocol::kProtocolVersion},
                 {"backend", server.backend->kind()},
                 {"backends_available", availableBackends()},
+                {"connections", server.backend->connections()},
                 {"realtime", server.options.realtime},
                 {"control_period_s", server.loop->controlPeriod()},
                 {"auth_required", server.options.token.has_value()},

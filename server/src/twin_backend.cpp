@@ -22,7 +22,8 @@ using protocol::ProtocolError;
 
 class TwinBackend final : public Backend {
  public:
-  explicit TwinBackend(const core::CellDescription& cell) : description_(cell) {
+  TwinBackend(const core::CellDescription& cell, double control_period_s) : description_(cell) {
+    config_.control_period_s = control_period_s;
     twin_ = std::make_unique<twin::TwinCell>(description_, config_);
   }
   std::string kind() const override { return "twin"; }
@@ -204,8 +205,8 @@ class TwinBackend final : public Backend {
 
 }  // namespace
 
-std::unique_ptr<Backend> makeTwinBackend(const core::CellDescription& cell) {
-  return std::make_unique<TwinBackend>(cell);
+std::unique_ptr<Backend> makeTwinBackend(const core::CellDescription& cell, double control_period_s) {
+  return std::make_unique<TwinBackend>(cell, control_period_s);
 }
 
 }  // namespace twinsert::server

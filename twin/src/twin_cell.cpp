@@ -306,14 +306,7 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
     const core::ArmDescription& d = cell_.arms[ai];
     const core::RobotModel& model = *d.model;
     arm_names_.push_back(d.name);
-    core::ArmLimits lim;
-    for (int i = 0; i < 6; ++i) {
-      const core::Joint& j = model.joint(d.arm_joints[static_cast<size_t>(i)]);
-      lim.q_lower[i] = j.lower;
-      lim.q_upper[i] = j.upper;
-      lim.qd_max[i] = j.velocity_limit;
-    }
-    lim.gripper_width_max_m = d.jaw_max_width;
+    const core::ArmLimits lim = core::armLimitsOf(d);
     const std::uint64_t ft_seed = splitmix64(config_.seed ^ (0x4004 + ai));
     w.arms.emplace_back(d, d.kinematics(), config_.servo, lim.qd_max, lim.q_lower, lim.q_upper, config_.ft_sensor,
                         ft_seed);

@@ -1,4 +1,5 @@
-// libFuzzer target: arbitrary bytes through every decoder of the UR cell's protocols, the way a
+// libFuzzer target: arbitrary bytes through every decoder of the UR cell's protocols (RTDE, the
+// reverse interface, dashboard, Robotiq, FT300, and the primary port's program receiver), the way a
 // broken or hostile controller, gripper or sensor would send them. The first byte picks the
 // protocol, the rest is the stream, fed in three pieces (a decoder must not care where a read
 // ends). Any crash, sanitizer report, exception from a decoder, or buffer beyond its stated bound
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "twinsert/protocol/line_decoder.hpp"
+#include "twinsert/ur/control_script.hpp"
 #include "twinsert/ur/dashboard.hpp"
 #include "twinsert/ur/ft300.hpp"
 #include "twinsert/ur/reverse_interface.hpp"
@@ -112,6 +114,19 @@ void fuzzFt300(std::string_view text) {
     if (e.kind == Ft300Event::Kind::Wrench) check(e.wrench.allFinite());
 }
 
+// The primary port as the emulator reads it: programs split out of the stream, each recognised
+// or refused.
+void fuzzPrimary(std::string_view text) {
+  ProgramReceiver rx;
+  std::vector<PrimaryEvent> events;
+  rx.feed(text.substr(0, text.size() / 3), events);
+  rx.feed(text.substr(text.size() / 3), events);
+  check(rx.pending() <= 2 * kMaxProgramBytes);
+  for (const PrimaryEvent& e : events)
+    if (e.kind == PrimaryEvent::Kind::Program) (void)parseControlScript(e.text);
+  (void)parseControlScript(text);
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -119,7 +134,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::span<const std::uint8_t> bytes(data + 1, size - 1);
   const std::string_view text(reinterpret_cast<const char*>(data + 1), size - 1);
   try {
-    switch (data[0] % 5) {
+    switch (data[0] % 6) {
       case 0:
         fuzzRtde(bytes);
         break;
@@ -131,6 +146,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         break;
       case 3:
         fuzzRobotiq(text);
+        break;
+      case 4:
+        fuzzPrimary(text);
         break;
       default:
         fuzzFt300(text);

@@ -305,6 +305,32 @@ int GripperCalibration::countFromWidth(double width_m) const {
   return std::clamp(open_count_ + static_cast<int>(steps), open_count_, closed_count_);
 }
 
+namespace {
+// One linear map for SPE and FOR over the ranges of core::ArmLimits (the 2F-85 datasheet).
+int countIn(double value, double lo, double hi, const char* what) {
+  if (!std::isfinite(value)) throw std::invalid_argument(std::string("gripper ") + what + " is not finite");
+  const double t = (std::clamp(value, lo, hi) - lo) / (hi - lo);
+  return std::clamp(static_cast<int>(std::lround(t * kMaxCount)), 0, kMaxCount);
+}
+double valueOf(int count, double lo, double hi) {
+  return lo + (hi - lo) * static_cast<double>(std::clamp(count, 0, kMaxCount)) / kMaxCount;
+}
+const core::ArmLimits kNominal{};
+}  // namespace
+
+int robotiqSpeedCount(double speed_mps) {
+  return countIn(speed_mps, kNominal.gripper_speed_min_mps, kNominal.gripper_speed_max_mps, "speed");
+}
+double robotiqSpeedFromCount(int count) {
+  return valueOf(count, kNominal.gripper_speed_min_mps, kNominal.gripper_speed_max_mps);
+}
+int robotiqForceCount(double force_n) {
+  return countIn(force_n, kNominal.gripper_force_min_n, kNominal.gripper_force_max_n, "force");
+}
+double robotiqForceFromCount(int count) {
+  return valueOf(count, kNominal.gripper_force_min_n, kNominal.gripper_force_max_n);
+}
+
 std::vector<RobotiqStep> robotiqActivationSequence() {
   using K = RobotiqStep::Kind;
   using V = RobotiqVar;

@@ -73,6 +73,7 @@ def build_parser():
     i.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
     pl = sub.add_parser("plan", help="plan the assembly job from the twin's part poses (prints a summary)")
     pl.add_argument("assembly")
+    pl.add_argument("--initial", metavar="FILE", help='JSON {"mating": pose, "assembly": pose} of the parts')
     pl.add_argument("--seed", type=int)
     pl.add_argument("--time-budget", type=float)
     pl.add_argument("--perpendicular", choices=["required", "preferred", "off"])
@@ -82,11 +83,18 @@ def build_parser():
     ex.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
     a = sub.add_parser("assemble", help="plan, execute and insert: the whole job")
     a.add_argument("assembly")
+    a.add_argument("--initial", metavar="FILE",
+                   help='JSON {"mating": pose, "assembly": pose} of the parts (a physical cell has no scene)')
     a.add_argument("--seed", type=int)
     a.add_argument("--time-budget", type=float)
     a.add_argument("--perpendicular", choices=["required", "preferred", "off"])
     a.add_argument("--param", action="append", metavar="NAME=VALUE", help="insertion parameter override")
     a.add_argument("--wait", type=float, metavar="S", help="wait up to S seconds for the result")
+    su = sub.add_parser("startup", help="physical cell: power on, brake release, start the program, wait until ready")
+    su.add_argument("--arm", choices=["left", "right"])
+    su.add_argument("--within", type=float, default=120.0, metavar="S", help="fail unless ready within S seconds")
+    un = sub.add_parser("unlock", help="leave a protective stop (the cell restarts its program)")
+    un.add_argument("arm", choices=["left", "right"])
     j = sub.add_parser("jobs", help="list jobs")
     j.add_argument("--state")
     s = sub.add_parser("status", help="one job's record")
@@ -154,14 +162,18 @@ def run(args):
                 options["time_budget_s"] = args.time_budget
             if args.perpendicular:
                 options["perpendicular_handover"] = args.perpendicular
+            initial = None
+            if args.initial:
+                with open(args.initial, encoding="utf-8") as f:
+                    initial = json.load(f)
             if cmd == "plan":
-                r = c.plan(args.assembly, options=options or None, include_steps=bool(args.json))
+                r = c.plan(args.assembly, initial=initial, options=options or None, include_steps=bool(args.json))
                 if args.json:
                     with open(args.json, "w", encoding="utf-8") as f:
                         json.dump(r, f, indent=1)
                 _print(plan_summary(r))
             else:
-                r = c.assemble(args.assembly, options=options or None,
+                r = c.assemble(args.assembly, initial=initial, options=options or None,
                                parameters=_kv_numbers(args.param, "--param") or None)
                 if args.wait is None:
                     _print(plan_summary(r))
@@ -170,6 +182,13 @@ def run(args):
         elif cmd == "execute":
             job = c.execute(args.plan_id)
             _print({"id": job} if args.wait is None else c.wait(job, args.wait))
+        elif cmd == "startup":
+            params = {"timeout_s": args.within}
+            if args.arm:
+                params["arm"] = args.arm
+            _print(c.call("cell.startup", timeout=args.within + 10.0, **params))
+        elif cmd == "unlock":
+            _print(c.call("cell.unlock_protective_stop", arm=args.arm))
         elif cmd == "jobs":
             for job in c.jobs(args.state):
                 result = job.get("result") or {}

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "twinsert/core/cell_interface.hpp"
 #include "twinsert/core/frames.hpp"
 #include "twinsert/core/robot_model.hpp"
 #include "twinsert/core/ur_kinematics.hpp"
@@ -63,6 +64,10 @@ struct CellDescription {
 // fields, unknown arm URDF, joints or links the arm needs that the URDF lacks, home outside limits,
 // DH parameters that disagree with the URDF, duplicate arm names.
 CellDescription loadCell(const std::string& path);
+
+// What every backend of this arm accepts: joint position and speed limits from the URDF's six arm
+// joints, the jaw's width from its finger joint, the 2F-85 datasheet's speed and force ranges.
+ArmLimits armLimitsOf(const ArmDescription& arm);
 
 // Human-readable summary (arms, bases, TCP at home, table, fixtures) for `make demo`.
 std::string describeCell(const CellDescription& cell);

@@ -10,6 +10,7 @@
 
 #include "twinsert/core/cell.hpp"
 #include "twinsert/core/cell_interface.hpp"
+#include "twinsert/planning/plan.hpp"
 #include "twinsert/protocol/jsonrpc.hpp"
 
 namespace twinsert::server {
@@ -22,7 +23,7 @@ struct PartPose {
 class Backend {
  public:
   virtual ~Backend() = default;
-  virtual std::string kind() const = 0;  // "mock", "twin"
+  virtual std::string kind() const = 0;  // "mock", "twin", "ur"
   virtual core::Cell& cell() = 0;
   virtual const core::CellDescription& description() const = 0;
 
@@ -39,6 +40,49 @@ class Backend {
     (void)assembly;
     return std::nullopt;
   }
+
+  // True for a backend whose waitForNextCycle() blocks on its own controller's clock (the
+  // physical cell): the control loop then adds no pacing of its own.
+  virtual bool pacedByCell() const { return false; }
+  // Per-arm connection state for server.info and cell.describe (thread-safe); null where a backend
+  // has no connections (twin, mock).
+  virtual protocol::Json connections() const { return nullptr; }
+  // Start-up (cell.startup): power on, brake release, program. `arm` -1 means all. Called on the
+  // loop thread; returns at once. Throws ProtocolError NotSupported by default.
+  virtual void requestStartup(int arm);
+  struct StartupProgress {
+    bool finished = true;  // no start-up running or asked for
+    bool ready = true;     // the arm takes commands
+    std::string reason;    // why not, when finished and not ready
+  };
+  // Thread-safe.
+  virtual StartupProgress startupProgress(int arm) const {
+    (void)arm;
+    return {};
+  }
+
+  // A reason to stop the running job that the backend sees and the job does not (mirror mode's
+  // divergence between the real cell and the twin). Checked every cycle on the loop thread.
+  struct JobFault {
+    std::string reason;   // result.reason, e.g. "mirror_divergence"
+    std::string message;  // what diverged, by how much
+  };
+  virtual std::optional<JobFault> jobFault() { return std::nullopt; }
+  // Checks a planned motion step before its first command is sent. A check may take several
+  // cycles (it is given a slice of each so that the loop keeps its period): `pending` asks to be
+  // called again next cycle with the same step, the arms holding meanwhile. Loop thread.
+  struct MotionVerdict {
+    bool pending = false;
+    std::optional<std::string> refusal;  // why the motion may not run (the colliding pair)
+  };
+  virtual MotionVerdict checkMotion(int step_index, const planning::PlanStep& step) {
+    (void)step_index;
+    (void)step;
+    return {};
+  }
+  // Backend-specific state for cell.state (mirror mode's divergence); null when there is none.
+  // Loop thread (published with the snapshot).
+  virtual protocol::Json extraState() const { return nullptr; }
 
   virtual bool supportsReset() const { return false; }
   // Rebuilds the scene from validated `params`; returns a summary. Throws ProtocolError

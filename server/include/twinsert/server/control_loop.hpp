@@ -30,6 +30,7 @@ struct CellSnapshot {
   std::uint64_t missed_cycles = 0;  // since the server started (paced mode only)
   double max_cycle_work_s = 0.0;    // longest compute time of one cycle
   std::string active_job;
+  Json extra;  // Backend::extraState() (mirror mode's divergence), null for most backends
 };
 
 class ControlLoop {
@@ -69,9 +70,13 @@ class ControlLoop {
   // Why an `insert` job cannot start where the arm is (nullopt: it can).
   std::optional<std::string> insertionStartError(const InsertSpec& spec) const;
   void publish(double work_s);
-  // True once the active job has run past the watchdog (then it is being stopped).
-  bool watchdogExpired();
+  // True once the active job must stop from outside: the watchdog, or the backend's own reason
+  // (Backend::jobFault). Sets abort_.
+  bool abortRequested();
   std::string watchdogMessage() const;
+  // A failed job's message with the reasons the backend gives for arms that are not ready (the
+  // physical cell: "right arm: RTDE not connected ..."), so that the job names the fault.
+  std::string withBackendReasons(std::string message) const;
 
   Backend& backend_;
   JobStore& jobs_;
@@ -96,8 +101,15 @@ class ControlLoop {
   std::chrono::steady_clock::time_point trace_chunk_due_{};  // next journalTrace of the active job
   compliance::Phase last_phase_ = compliance::Phase::Idle;
   std::uint64_t job_missed_start_ = 0, job_cycle_start_ = 0;
-  double job_t0_ = 0.0;          // backend time when the active job started
-  bool watchdog_fired_ = false;  // the active job is being stopped by the watchdog
+  double job_t0_ = 0.0;  // backend time when the active job started
+  // Why the active job is being stopped from outside the job: the watchdog ("watchdog_timeout"),
+  // a backend fault such as mirror divergence, or a planned motion the backend refused.
+  struct Abort {
+    std::string reason;   // result.reason
+    std::string message;  // the job's message
+  };
+  std::optional<Abort> abort_;
+  int checked_step_ = -1;  // the last plan step checked with Backend::checkMotion
   std::uint64_t cycle_ = 0, missed_ = 0;
   double max_work_s_ = 0.0;
   std::vector<PartPose> parts_scratch_;

@@ -23,7 +23,11 @@ class JobStore;
 
 struct ServerOptions {
   ListenAddress listen;
-  std::string backend;    // empty: the first of availableBackends()
+  std::string backend;  // empty: the first of availableBackends()
+  // "twin": mirror mode on the ur backend (mirror_backend.hpp); empty: none.
+  std::string mirror;
+  double mirror_max_tcp_divergence_m = 0.01;
+  double mirror_max_force_divergence_n = 40.0;
   std::string cell_file;  // empty: assets/cells/dual_ur3.json
   std::string parts_dir;  // empty: assets/parts
   bool realtime = false;

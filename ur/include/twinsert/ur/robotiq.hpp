@@ -133,6 +133,14 @@ class GripperCalibration {
   double closed_width_m_ = 0.0;
 };
 
+// SPE and FOR counts <-> speed and force, linear over the 2F-85 datasheet ranges that
+// core::ArmLimits states (0.02-0.15 m/s, 20-235 N): count 0 is the minimum, 255 the maximum. Values
+// outside the range clamp to its ends. Throws std::invalid_argument for a non-finite value.
+int robotiqSpeedCount(double speed_mps);
+double robotiqSpeedFromCount(int count);  // clamped to 0-255 first
+int robotiqForceCount(double force_n);
+double robotiqForceFromCount(int count);
+
 // The activation and move sequences of fact 23 as data, so that the client runs them and the
 // emulator's tests check its server against the same steps. A step is one of:
 //   DoneIf:    GET each variable of `conditions`; if all hold, the sequence has succeeded (skip the rest)
