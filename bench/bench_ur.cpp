@@ -5,8 +5,11 @@
 //   BM_UrPacing500Hz   UrCell holding both arms at 500 Hz against the emulator paced in real time
 //                      for TWINSERT_PACING_S seconds (default 60): the intervals between the servo
 //                      messages the emulator receives (jitter = interval − period), the time from an
-//                      RTDE state to its servo message, and missed cycles.
+//                      RTDE state to its servo message, and missed cycles; with normal scheduling
+//                      (/0) and with the servo path at SCHED_FIFO 80 (/80, needs root).
 #include <benchmark/benchmark.h>
+#include <pthread.h>
+#include <sched.h>
 
 #include <chrono>
 #include <cstdlib>
@@ -14,6 +17,7 @@
 #include <vector>
 
 #include "twinsert/core/cell.hpp"
+#include "twinsert/ur/realtime.hpp"
 #include "twinsert/ur/rtde.hpp"
 #include "twinsert/ur/ur_cell.hpp"
 #include "twinsert/ursim/emulator.hpp"
@@ -47,13 +51,14 @@ struct Rig {
   std::unique_ptr<ursim::UrEmulator> emulator;
   std::unique_ptr<ur::UrCell> ur;
 
-  Rig(ur::ControllerGeneration g, ursim::Pacing pacing) {
+  Rig(ur::ControllerGeneration g, ursim::Pacing pacing, int priority = 0) {
     ursim::EmulatorOptions o;
     o.generation = g;
     o.pacing = pacing;
     o.initial_state = ursim::InitialRobotState::Running;
     o.free_ports = true;
     o.log = [](std::string_view) {};
+    o.realtime_priority = priority;
     emulator = std::make_unique<ursim::UrEmulator>(cell, std::move(o));
     emulator->start();
     ur::UrCellConfig c;
@@ -101,10 +106,18 @@ void BM_UrCellCycle(benchmark::State& state) {
 }
 BENCHMARK(BM_UrCellCycle)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
+// Arg: SCHED_FIFO priority of the PC's control thread and the emulator's servo path (0: normal).
 void BM_UrPacing500Hz(benchmark::State& state) {
   const char* env = std::getenv("TWINSERT_PACING_S");
   const double seconds = env ? std::atof(env) : 60.0;
-  Rig rig(ur::ControllerGeneration::ESeries, ursim::Pacing::Realtime);
+  const int priority = static_cast<int>(state.range(0));
+  Rig rig(ur::ControllerGeneration::ESeries, ursim::Pacing::Realtime, priority);
+  if (priority > 0) {
+    if (const std::string why = ur::setThreadRealtimePriority(priority); !why.empty()) {
+      state.SkipWithError(why.c_str());
+      return;
+    }
+  }
   if (!rig.start(state)) return;
   for (auto _ : state) {
     rig.emulator->control({{"method", "stats"}, {"params", {{"reset", true}}}});
@@ -133,9 +146,14 @@ void BM_UrPacing500Hz(benchmark::State& state) {
   state.counters["state_to_command_max_ms"] = latency_max * 1e3;
   state.counters["missed_cycles"] = missed;
   state.counters["servo_messages"] = messages;
-  state.SetLabel(std::to_string(static_cast<int>(seconds)) + " s at 500 Hz, real-time pacing, 2 arms");
+  state.SetLabel(std::to_string(static_cast<int>(seconds)) + " s at 500 Hz, real-time pacing, 2 arms" +
+                 (priority > 0 ? ", SCHED_FIFO " + std::to_string(priority) : ", normal scheduling"));
+  if (priority > 0) {
+    sched_param normal{};
+    pthread_setschedparam(pthread_self(), SCHED_OTHER, &normal);
+  }
 }
-BENCHMARK(BM_UrPacing500Hz)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_UrPacing500Hz)->Arg(0)->Arg(80)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
 }  // namespace
 

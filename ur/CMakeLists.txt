@@ -14,7 +14,8 @@ add_library(twinsert_ur
   src/ur_config.cpp
   src/rtde_client.cpp
   src/clients.cpp
-  src/ur_cell.cpp)
+  src/ur_cell.cpp
+  src/realtime.cpp)
 add_library(twinsert::ur ALIAS twinsert_ur)
 target_include_directories(twinsert_ur PUBLIC include)
 target_link_libraries(twinsert_ur PUBLIC twinsert::core twinsert::protocol PRIVATE twinsert_warnings nlohmann_json::nlohmann_json Threads::Threads)

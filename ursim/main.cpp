@@ -31,6 +31,7 @@ const char* kUsage =
     "  --reverse-ports P0[,P1]   the PC's reverse ports per arm (written to --write-cell)\n"
     "  --ft-rate HZ              FT300 frames per controller second (default 100)\n"
     "  --lockstep-grace S        wall seconds a lockstep cycle waits for a servo message (default 0.5)\n"
+    "  --realtime-priority N     SCHED_FIFO priority 1-99 for the servo path's threads (needs root)\n"
     "  --scene JSON              scene.reset params at start, e.g. '{\"scenario\":\"square_hole\"}'\n"
     "  --seed N                  fault RNG seed (jitter, garbage bytes)\n"
     "  faults from the start (every arm):\n"
@@ -117,6 +118,8 @@ int main(int argc, char** argv) {
       opt.ft_rate_hz = number(a, next());
     } else if (a == "--lockstep-grace") {
       opt.lockstep_grace_s = number(a, next());
+    } else if (a == "--realtime-priority") {
+      opt.realtime_priority = static_cast<int>(number(a, next()));
     } else if (a == "--scene") {
       scene_text = next();
     } else if (a == "--seed") {

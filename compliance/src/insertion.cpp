@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -63,6 +64,8 @@ const char* abortReasonName(AbortReason r) {
       return "robot_fault";
     case AbortReason::StopRequested:
       return "stop_requested";
+    case AbortReason::RetractTimeout:
+      return "retract_timeout";
   }
   return "unknown";
 }
@@ -77,6 +80,12 @@ void requirePositive(double x, const char* name) {
 // Largest joint change accepted between consecutive IK solutions: a bigger jump means the solver
 // switched branch, which a Cartesian search motion of millimetres never needs.
 constexpr double kMaxIkJumpRad = 0.2;
+// The axial part of a retract is done below this: a command a rounding error short of the start
+// plane would otherwise ask for steps smaller than a double can move it, for ever.
+constexpr double kRetractAxialToleranceM = 1e-7;
+// Every retract ends: this long beyond the time its path takes at retract_speed_mps, it stops
+// where it is and the insertion fails as retract_timeout.
+constexpr double kRetractSlackS = 10.0;
 // Below this lateral force a retract goes straight out: friction and sensor noise are not a wall.
 constexpr double kRetractLateralDeadBandN = 2.0;
 // The yield is slower than the retract: faster, the arm's lag carries it past the clearance onto
@@ -177,6 +186,10 @@ void InsertionController::abort(AbortReason reason, const std::string& message, 
   // A fault or an IK failure leaves no safe motion to command; everything else backs out first.
   const bool can_retract =
       reason != AbortReason::RobotFault && reason != AbortReason::IkFailure && reason != AbortReason::StopRequested;
+  // The retract's bound: its path (out, then across) at retract speed, twice, plus the slack.
+  if (can_retract)
+    retract_bound_s_ =
+        2.0 * (std::max(travel(p_cmd_), 0.0) + (p_start_ - p_cmd_).norm()) / params_.retract_speed_mps + kRetractSlackS;
   enter(can_retract ? Phase::Retract : (reason == AbortReason::StopRequested ? Phase::Stopped : Phase::Failed), t);
 }
 
@@ -272,7 +285,16 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
       // in the opening is not dragged sideways against its walls.
       const double step = params_.retract_speed_mps * dt_;
       const double back = travel(p_cmd_);
-      if (back > 0.0) {
+      if (t - phase_t0_ > retract_bound_s_) {
+        char why[160];
+        std::snprintf(why, sizeof why, "; then the retract did not get back out within %.1f s (arm stopped)",
+                      retract_bound_s_);
+        result_.message += why;
+        result_.reason = AbortReason::RetractTimeout;
+        enter(Phase::Failed, t);
+        break;
+      }
+      if (back > kRetractAxialToleranceM) {
         p_cmd_ -= v_ * std::min(back, step);
         // Give way to a wall's push: the force that tripped the abort is relieved, not dragged out.
         Eigen::Vector3d yield = params_.retract_lateral_admittance_mps_per_n *

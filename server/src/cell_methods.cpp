@@ -33,7 +33,10 @@ int armIndexOf(const Server::Impl& server, const ParamReader& p, const std::stri
   if (index >= 0) return index;
   std::string names;
   for (const auto& a : server.cell.arms) names += (names.empty() ? "" : ", ") + a.name;
-  p.fail(key, "must be one of " + names + ", got '" + protocol::brief(name) + "'");
+  std::string why = "must be one of " + names + ", got '";
+  why += protocol::brief(name);
+  why += "'";
+  p.fail(key, why);
 }
 
 // The arms a request names: params.arm, or every arm.

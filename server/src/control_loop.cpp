@@ -1,5 +1,7 @@
 #include "twinsert/server/control_loop.hpp"
 
+#include "twinsert/ur/realtime.hpp"
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -79,6 +81,10 @@ void ControlLoop::publish(double work_s) {
 }
 
 void ControlLoop::run() {
+  if (realtime_priority_ > 0) {
+    if (const std::string why = ur::setThreadRealtimePriority(realtime_priority_); !why.empty())
+      log_.warn("control_loop_priority", "priority", realtime_priority_, "error", why);
+  }
   log_.info("control_loop_started", "period_s", period_, "realtime", realtime_ ? "true" : "false");
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period_));
   auto deadline = Clock::now() + period;

@@ -75,7 +75,11 @@ InsertSpec parseInsertRequest(const ParamReader& params, const core::CellDescrip
   if (spec.arm_index < 0) {
     std::string names;
     for (const auto& a : cell.arms) names += (names.empty() ? "" : ", ") + a.name;
-    params.fail("arm", "'" + protocol::brief(spec.arm) + "' is not an arm of this cell (arms: " + names + ")");
+    // Appended piece by piece: GCC 12 warns falsely (-Wrestrict) on `"literal" + std::string`.
+    std::string why = "'";
+    why += protocol::brief(spec.arm);
+    why += "' is not an arm of this cell (arms: " + names + ")";
+    params.fail("arm", why);
   }
   // The strategy: a name from compliance's parameter table (also settable as parameters.strategy).
   std::string strategy;

@@ -14,7 +14,8 @@ void usage(std::FILE* out) {
   for (const auto& b : twinsert::server::availableBackends()) backends += (backends.empty() ? "" : "|") + b;
   std::fprintf(out,
                "usage: twinsert-server [--listen HOST:PORT] [--backend %s] [--cell FILE] [--parts DIR]\n"
-               "                       [--realtime] [--token-file F] [--journal DIR] [--log-level LEVEL]\n"
+               "                       [--realtime] [--realtime-priority N] [--token-file F] [--journal DIR] "
+               "[--log-level LEVEL]\n"
                "                       [--max-line BYTES] [--queue N] [--io-threads N]\n"
                "                       [--max-connections N] [--max-write-queue BYTES] [--line-timeout S]\n"
                "                       [--max-depth N] [--job-watchdog S]\n"
@@ -22,6 +23,7 @@ void usage(std::FILE* out) {
                "  --listen      address to listen on (default 127.0.0.1:7420; port 0 = ephemeral).\n"
                "                A non-loopback address requires --token-file.\n"
                "  --realtime    pace the control loop to the wall clock (always true on a real cell).\n"
+               "  --realtime-priority N  SCHED_FIFO priority 1-99 for the control loop (root; 500 Hz cells).\n"
                "  --backend ur  the physical UR3 cell; --cell names a cell file with a \"ur\" section per\n"
                "                arm (docs/ur.md). cell.startup powers it on and starts the program.\n"
                "  --mirror twin  (ur only) a twin follows the real cell, checks every planned motion\n"
@@ -103,6 +105,10 @@ int main(int argc, char** argv) {
         options.parts_dir = value();
       } else if (arg == "--realtime") {
         options.realtime = true;
+      } else if (arg == "--realtime-priority") {
+        const std::size_t p = parseCount(arg, value());
+        if (p < 1 || p > 99) throw std::invalid_argument("--realtime-priority must be in 1-99");
+        options.realtime_priority = static_cast<int>(p);
       } else if (arg == "--token-file") {
         options.token = readTokenFile(value());
       } else if (arg == "--journal") {

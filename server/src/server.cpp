@@ -106,6 +106,7 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
   for (int i = 0; i < static_cast<int>(s.cell.arms.size()); ++i) s.limits.push_back(s.backend->cell().limits(i));
   s.jobs = std::make_unique<JobStore>(log, o.journal_dir, o.max_queue);
   s.loop = std::make_unique<ControlLoop>(*s.backend, *s.jobs, log, o.realtime, o.job_watchdog_s);
+  s.loop->setRealtimePriority(o.realtime_priority);
   s.planning = std::make_unique<PlanningService>(s.cell, o.parts_dir, log);
   s.auth_limiter = std::make_unique<AuthLimiter>(o.auth_failures_per_peer, seconds(o.auth_window_s));
   s.registerMethods();

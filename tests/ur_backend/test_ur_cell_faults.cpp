@@ -145,6 +145,23 @@ TEST(UrCellFaults, AStalledFtStreamIsNotReadyUntilItFlowsAgain) {
       << c.ur().status(0).reason;
 }
 
+TEST(UrCellFaults, FramesSplitAtEveryByteChangeNothing) {
+  EmulatedUrCell c(emulatorOptions(ur::ControllerGeneration::Cb3));
+  c.startup();
+  ASSERT_EQ(c.emulator().control({{"method", "split"}, {"params", {{"on", true}}}})["ok"], true);
+  core::Joint6 q = c.read(0).q;
+  for (int i = 0; i < 100; ++i) {
+    q[5] += 0.1 * c.controlPeriod();
+    ASSERT_TRUE(c.write(0, core::ArmCommand::servo(q)).ok()) << c.ur().status(0).reason;
+    c.waitForNextCycle();
+  }
+  EXPECT_TRUE(ready(c, 0));
+  EXPECT_EQ(c.ur().status(0).missed_packages, 0u);
+  ASSERT_TRUE(c.write(0, core::ArmCommand::gripperTo(0.03, 0.1, 50.0)).ok());
+  ASSERT_TRUE(cycleUntil(c, [&] { return c.read(0).gripper_status == core::GripperStatus::AtTarget; }, 1000));
+  EXPECT_NEAR(c.read(0).gripper_width_m, 0.03, 1e-3);
+}
+
 TEST(UrCellFaults, GarbageOnEverySocketNeverKillsTheBackend) {
   EmulatedUrCell c(emulatorOptions(ur::ControllerGeneration::Cb3));
   c.startup();

@@ -142,10 +142,8 @@ void DashboardClient::disconnect() {
   stream_.close();
 }
 
-bool DashboardClient::connected() const {
-  std::lock_guard lock(mutex_);
-  return stream_.isOpen();
-}
+// Without the request lock: a request in flight must not block the control thread's check.
+bool DashboardClient::connected() const { return stream_.isOpen(); }
 
 DashboardReply DashboardClient::request(DashboardCommand command, double timeout_s, std::string_view program) {
   std::lock_guard lock(mutex_);
@@ -194,10 +192,9 @@ void RobotiqClient::disconnect() {
   stream_.close();
 }
 
-bool RobotiqClient::connected() const {
-  std::lock_guard lock(mutex_);
-  return stream_.isOpen();
-}
+// Without the request lock: the gripper worker's poll must not block the control thread's check
+// (a priority inversion at 500 Hz).
+bool RobotiqClient::connected() const { return stream_.isOpen(); }
 
 std::optional<std::string> RobotiqClient::readReply(double timeout_s, std::string& why) {
   // The URCap ends replies without a newline. A pending reply is taken once it parses and no more

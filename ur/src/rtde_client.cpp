@@ -109,57 +109,53 @@ std::string RtdeClient::connect(const TcpEndpoint& robot, const RtdeClientOption
   recipe_ = *recipe.value;
   version_ = *cv.value;
   frequency_hz_ = hz;
-  {
-    std::lock_guard lock(mutex_);
-    latest_.reset();
-    lost_.clear();
-    text_.clear();
-    running_ = true;
-    ++connections_;
-  }
-  // Packages that came with the start reply are not lost: the reader takes over the decoder's queue.
-  std::vector<RtdeEvent> early(reader.pending.begin(), reader.pending.end());
-  reader_ = std::thread([this, decoder = std::move(decoder), early = std::move(early)]() mutable {
-    readLoop(std::move(decoder), std::move(early));
-  });
+  std::lock_guard lock(mutex_);
+  latest_.reset();
+  lost_.clear();
+  text_.clear();
+  running_ = true;
+  ++connections_;
+  sequence_ = 0;
+  // Packages that came with the start reply are not lost: the first pump() takes them.
+  decoder_ = std::move(decoder);
+  events_.assign(reader.pending.begin(), reader.pending.end());
   return {};
 }
 
-void RtdeClient::readLoop(RtdeDecoder decoder, std::vector<RtdeEvent> events) {
-  std::array<std::uint8_t, 16384> buf{};
-  std::uint64_t sequence = 0;
-  for (;;) {
-    for (const RtdeEvent& e : events) {
-      if (e.kind == RtdeEvent::Kind::FramingError) return lose("framing error: " + e.error);
-      if (e.kind != RtdeEvent::Kind::Package) continue;
-      if (e.package.type == RtdePackageType::TextMessage) {
-        const auto t = parseRtdeTextMessage(e.package);
-        std::lock_guard lock(mutex_);
-        text_ = t.ok() ? t.value->source + ": " + t.value->message : "unreadable text message";
-        continue;
-      }
-      if (e.package.type != RtdePackageType::Data) continue;  // late replies
-      const auto state = decodeRtdeState(e.package, recipe_);
-      if (!state.ok()) return lose("bad data package: " + state.message);
-      std::lock_guard lock(mutex_);
-      latest_ = Sample{*state.value, ++sequence};
-      changed_.notify_all();
-    }
-    events.clear();
-    std::size_t n = 0;
-    const TcpStatus s = stream_.readSome(buf, 1.0, n);
-    {
-      std::lock_guard lock(mutex_);
-      if (!running_) return;
-    }
-    if (s.kind == TcpStatus::Kind::Timeout) continue;
-    if (!s.ok()) return lose("connection lost: " + s.message);
-    decoder.feed(std::span<const std::uint8_t>(buf.data(), n), events);
+void RtdeClient::handle(const RtdeEvent& e) {
+  if (e.kind == RtdeEvent::Kind::FramingError) return lose("framing error: " + e.error);
+  if (e.kind != RtdeEvent::Kind::Package) return;
+  if (e.package.type == RtdePackageType::TextMessage) {
+    const auto t = parseRtdeTextMessage(e.package);
+    text_ = t.ok() ? t.value->source + ": " + t.value->message : "unreadable text message";
+    return;
   }
+  if (e.package.type != RtdePackageType::Data) return;  // late replies
+  const auto state = decodeRtdeState(e.package, recipe_);
+  if (!state.ok()) return lose("bad data package: " + state.message);
+  latest_ = Sample{*state.value, ++sequence_};
+}
+
+void RtdeClient::pump(double timeout_s) {
+  std::array<std::uint8_t, 16384> buf{};
+  std::size_t n = 0;
+  TcpStatus s;
+  if (events_.empty()) s = stream_.readSome(buf, timeout_s, n);
+  if (!s.ok() && s.kind != TcpStatus::Kind::Timeout) {
+    std::lock_guard lock(mutex_);
+    if (running_) lose("connection lost: " + s.message);
+    return;
+  }
+  decoder_.feed(std::span<const std::uint8_t>(buf.data(), n), events_);
+  std::lock_guard lock(mutex_);
+  for (const RtdeEvent& e : events_) {
+    if (!running_) break;
+    handle(e);
+  }
+  events_.clear();
 }
 
 void RtdeClient::lose(const std::string& why) {
-  std::lock_guard lock(mutex_);
   if (lost_.empty()) lost_ = why;
   running_ = false;
   changed_.notify_all();
@@ -167,13 +163,13 @@ void RtdeClient::lose(const std::string& why) {
 
 void RtdeClient::disconnect() {
   {
-    std::lock_guard lock(mutex_);
+    std::unique_lock lock(mutex_);
+    if (running_ && lost_.empty()) lost_ = "disconnected";
     running_ = false;
-    if (lost_.empty() && stream_.isOpen()) lost_ = "disconnected";
     changed_.notify_all();
+    stream_.shutdown();  // wakes a thread blocked in pump()
+    changed_.wait(lock, [&] { return !reading_; });
   }
-  stream_.shutdown();
-  if (reader_.joinable()) reader_.join();
   stream_.close();
 }
 
@@ -195,12 +191,28 @@ std::optional<RtdeClient::Sample> RtdeClient::latest() const {
   return latest_;
 }
 
-std::optional<RtdeClient::Sample> RtdeClient::waitForState(std::uint64_t after_sequence, double timeout_s) const {
+std::optional<RtdeClient::Sample> RtdeClient::waitForState(std::uint64_t after_sequence, double timeout_s) {
+  const auto deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(timeout_s));
   std::unique_lock lock(mutex_);
-  const bool got = changed_.wait_for(lock, std::chrono::duration<double>(timeout_s),
-                                     [&] { return !running_ || (latest_ && latest_->sequence > after_sequence); });
-  if (got && latest_ && latest_->sequence > after_sequence) return latest_;
-  return std::nullopt;
+  for (;;) {
+    if (latest_ && latest_->sequence > after_sequence) return latest_;
+    if (!running_) return std::nullopt;
+    const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
+    if (left <= 0.0) return std::nullopt;
+    if (reading_) {
+      // Another thread reads; it publishes what it gets.
+      changed_.wait_until(lock, deadline,
+                          [&] { return !reading_ || !running_ || (latest_ && latest_->sequence > after_sequence); });
+      continue;
+    }
+    reading_ = true;
+    lock.unlock();
+    pump(left);
+    lock.lock();
+    reading_ = false;
+    changed_.notify_all();
+  }
 }
 
 std::string RtdeClient::lostReason() const {

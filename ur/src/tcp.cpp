@@ -148,6 +148,23 @@ TcpStatus TcpStream::writeAll(std::span<const std::uint8_t> bytes, double timeou
   return {};
 }
 
+TcpStatus TcpStream::writeSome(std::span<const std::uint8_t> bytes, std::size_t& sent) {
+  sent = 0;
+  const int fd = fd_.load();
+  if (fd < 0) return TcpStatus::closed("not connected");
+  for (;;) {
+    const ssize_t n = ::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n >= 0) {
+      sent = static_cast<std::size_t>(n);
+      return {};
+    }
+    if (errno == EINTR) continue;
+    if (errno == EAGAIN || errno == EWOULDBLOCK) return {};
+    if (errno == EPIPE || errno == ECONNRESET) return TcpStatus::closed(errnoText("send"));
+    return TcpStatus::error(errnoText("send"));
+  }
+}
+
 TcpStatus TcpStream::writeAll(std::string_view bytes, double timeout_s) {
   return writeAll(std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()), timeout_s);
 }

@@ -287,8 +287,18 @@ void UrCell::supervise(Arm& a) {
     }
     const auto latest = a.rtde.waitForState(0, options_.startup_step_timeout_s);
     if (!latest) return "no RTDE state within " + std::to_string(options_.startup_step_timeout_s) + " s";
-    const RtdeState& s = latest->state;
-    if (s.safety_mode != RtdeSafetyMode::Normal && s.safety_mode != RtdeSafetyMode::Reduced)
+    // Right after an unlock the newest package may still show the stop: give it a moment.
+    auto normal = [](const RtdeState& st) {
+      return st.safety_mode == RtdeSafetyMode::Normal || st.safety_mode == RtdeSafetyMode::Reduced;
+    };
+    RtdeClient::Sample current = *latest;
+    for (const auto since = Clock::now(); !normal(current.state) && secondsSince(since) < 2.0;) {
+      const auto next = a.rtde.waitForState(current.sequence, 0.5);
+      if (!next) break;
+      current = *next;
+    }
+    const RtdeState& s = current.state;
+    if (!normal(s))
       return "safety mode " + std::string(rtdeSafetyModeName(s.safety_mode)) +
              ": unlock the protective stop or release the emergency stop first";
     if (s.robot_mode == RtdeRobotMode::PowerOff) {
@@ -518,7 +528,8 @@ bool brakeStep(core::Joint6& target, core::Joint6& velocity, double deceleration
 }  // namespace
 
 void UrCell::waitForNextCycle() {
-  const int timeout_ms = std::max(1, static_cast<int>(std::lround(options_.read_timeout_periods * period_ * 1000.0)));
+  const double timeout_s = std::max(options_.read_timeout_periods * period_, options_.read_timeout_min_s);
+  const int timeout_ms = std::max(1, static_cast<int>(std::lround(timeout_s * 1000.0)));
   for (auto& ap : arms_) {
     Arm& a = *ap;
     if (!a.reverse.robotConnected() || !a.have_sample || a.stale) {

@@ -14,6 +14,7 @@
 #include "twinsert/server/twin_backend.hpp"
 #include "twinsert/ur/dashboard.hpp"
 #include "twinsert/ur/ft300.hpp"
+#include "twinsert/ur/realtime.hpp"
 #include "twinsert/ur/robotiq.hpp"
 
 namespace twinsert::ursim {
@@ -217,6 +218,9 @@ void UrEmulator::Impl::refreshSnapshots() {
 }
 
 void UrEmulator::Impl::cycleLoop() {
+  if (opt.realtime_priority > 0)
+    if (const std::string why = ur::setThreadRealtimePriority(opt.realtime_priority); !why.empty())
+      log("cycle thread: " + why);
   const auto P = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period));
   const auto Pidle =
       std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(period / opt.idle_time_scale));

@@ -9,6 +9,7 @@
 #include "emulator_impl.hpp"
 #include "twinsert/protocol/line_decoder.hpp"
 #include "twinsert/ur/dashboard.hpp"
+#include "twinsert/ur/realtime.hpp"
 #include "twinsert/ur/robotiq.hpp"
 
 namespace twinsert::ursim {
@@ -60,6 +61,22 @@ bool Connection::send(std::string bytes, Clock::time_point not_before) {
   {
     std::lock_guard l(m_);
     if (closed_) return false;
+    if (queue_.empty() && !writing_ && not_before == Clock::time_point{} && !split_->load()) {
+      // Nothing ahead of it: written from the caller's thread at once, without waking the writer
+      // (a state package reaches the PC one thread hop sooner). What the socket does not take now
+      // is queued for the writer.
+      std::size_t sent = 0;
+      const ur::TcpStatus st =
+          stream_.writeSome(std::span(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()), sent);
+      if (!st.ok()) {
+        closed_ = true;
+        stream_.shutdown();
+        cv_.notify_all();
+        return false;
+      }
+      if (sent == bytes.size()) return true;
+      bytes.erase(0, sent);
+    }
     if (queue_.size() >= max_queue_) {
       overflow = true;
     } else {
@@ -518,6 +535,9 @@ void UrEmulator::Impl::drainSession(Connection& c) {
 // --- the reverse interface (we are its client, as the robot is)
 
 void UrEmulator::Impl::reverseSession(Connection& c) {
+  if (opt.realtime_priority > 0)
+    if (const std::string why = ur::setThreadRealtimePriority(opt.realtime_priority); !why.empty())
+      log("reverse reader: " + why);
   ur::ReverseDecoder decoder;
   std::vector<ur::ReverseDecode> msgs;
   std::array<std::uint8_t, 4096> buf{};

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <iosfwd>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -194,15 +195,16 @@ struct InsertionGoal {
 enum class Phase { Idle, LinearSearch, SpiralSearch, Impedance, Retract, Succeeded, Failed, Stopped };
 enum class AbortReason {
   None,
-  ForceLimit,     // |F| beyond force_limit_n
-  TorqueLimit,    // |M| beyond torque_limit_nm
-  NoContact,      // linear search travelled past the expected surface without touching anything
-  HoleNotFound,   // spiral reached its maximum radius
-  PhaseTimeout,   // a phase ran past its timeout
-  Jammed,         // impedance phase timed out short of full depth
-  IkFailure,      // no inverse-kinematics solution near the current configuration
-  RobotFault,     // the backend left the running state (protective stop, ...)
-  StopRequested,  // requestStop() was called
+  ForceLimit,      // |F| beyond force_limit_n
+  TorqueLimit,     // |M| beyond torque_limit_nm
+  NoContact,       // linear search travelled past the expected surface without touching anything
+  HoleNotFound,    // spiral reached its maximum radius
+  PhaseTimeout,    // a phase ran past its timeout
+  Jammed,          // impedance phase timed out short of full depth
+  IkFailure,       // no inverse-kinematics solution near the current configuration
+  RobotFault,      // the backend left the running state (protective stop, ...)
+  StopRequested,   // requestStop() was called
+  RetractTimeout,  // after another abort, the retract did not get back out within its bound
 };
 
 const char* phaseName(Phase p);
@@ -264,6 +266,7 @@ class InsertionController {
   void abort(AbortReason reason, const std::string& message, double t);
   core::ArmCommand commandTo(const Eigen::Vector3d& p_world, const core::ArmState& state);
   double travel(const Eigen::Vector3d& p) const { return (p - p_start_).dot(v_); }
+  double retract_bound_s_ = 0.0;  // s from the abort; set when a retract begins
   void stepLinear(const core::ArmState& s, double t, double depth, double axial_force);
   void stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force);
   void stepGuidedSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force,

@@ -43,6 +43,9 @@ class ControlLoop {
   ControlLoop(Backend& backend, JobStore& jobs, Logger& log, bool realtime, double job_watchdog_s = 900.0);
   ~ControlLoop();
 
+  // SCHED_FIFO priority (1-99) the loop's thread takes when it starts; 0 (default) leaves it
+  // normal. Call before start().
+  void setRealtimePriority(int priority) { realtime_priority_ = priority; }
   void start();
   // Stops a running job safely (its arm is commanded to stop in the next cycle, the job ends
   // interrupted with `why`), then ends the thread. Idempotent.
@@ -110,6 +113,7 @@ class ControlLoop {
   };
   std::optional<Abort> abort_;
   int checked_step_ = -1;  // the last plan step checked with Backend::checkMotion
+  int realtime_priority_ = 0;
   std::uint64_t cycle_ = 0, missed_ = 0;
   double max_work_s_ = 0.0;
   std::vector<PartPose> parts_scratch_;

@@ -31,6 +31,9 @@ struct ServerOptions {
   std::string cell_file;  // empty: assets/cells/dual_ur3.json
   std::string parts_dir;  // empty: assets/parts
   bool realtime = false;
+  // SCHED_FIFO priority (1-99) of the control-loop thread; 0 leaves it normal. For a physical cell
+  // at 500 Hz (docs/ur.md); refusal is logged, not fatal.
+  int realtime_priority = 0;
   std::optional<std::string> token;  // required of mutating methods when set
   std::optional<std::string> journal_dir;
   std::size_t max_line_bytes = 1 << 20;

@@ -1,6 +1,12 @@
-// The PC's RTDE client (robot port 30004): the handshake, then a reader thread that decodes the
-// state stream. The controller's clock drives the backend: waitForState() blocks until a package
-// newer than the one the caller has, so UrCell's cycle is the controller's cycle.
+// The PC's RTDE client (robot port 30004): the handshake, then the state stream. The controller's
+// clock drives the backend: waitForState() blocks until a package newer than the one the caller
+// has, so UrCell's cycle is the controller's cycle.
+//
+// There is no reader thread: the thread that waits reads the socket itself (one at a time; others
+// that wait meanwhile take what it publishes), so a package wakes the control thread directly,
+// without a hop through another thread. That is one wake-up less between a state and its servo
+// message at 500 Hz. A client that nobody waits on does not read: the backend's loop waits every
+// cycle.
 //
 // Handshake (UR_PROTOCOLS.md facts 13-18, rtde.hpp): protocol version 2 must be accepted; the
 // URControl version gives the generation and the frequency limit; the state recipe
@@ -15,7 +21,6 @@
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "twinsert/ur/rtde.hpp"
@@ -52,28 +57,33 @@ class RtdeClient {
   };
   // The latest package, if any since connect().
   std::optional<Sample> latest() const;
-  // Blocks until a package with sequence > after_sequence arrives (returns it), the stream ends,
-  // or timeout_s passes (nullopt in both cases: see lostReason()).
-  std::optional<Sample> waitForState(std::uint64_t after_sequence, double timeout_s) const;
+  // Blocks until a package with sequence > after_sequence arrives (returns the newest), the stream
+  // ends, or timeout_s passes (nullopt in both cases: see lostReason()). Thread-safe.
+  std::optional<Sample> waitForState(std::uint64_t after_sequence, double timeout_s);
   // Why the stream ended (socket closed, framing error, wrong package), empty while it runs.
   std::string lostReason() const;
   // The last text message the controller sent ("source: message"), empty if none.
   std::string lastTextMessage() const;
 
  private:
-  void readLoop(RtdeDecoder decoder, std::vector<RtdeEvent> early);
-  void lose(const std::string& why);
+  // One read of at most timeout_s and the packages it completes; by the thread that holds reading_.
+  void pump(double timeout_s);
+  void handle(const RtdeEvent& e);    // under mutex_
+  void lose(const std::string& why);  // under mutex_
 
   TcpStream stream_;
   RtdeRecipe recipe_;
   RtdeUrControlVersion version_;
   double frequency_hz_ = 0.0;
-  std::thread reader_;
+  RtdeDecoder decoder_{4096};      // the reading thread's
+  std::vector<RtdeEvent> events_;  // the reading thread's scratch; the handshake's leftovers first
+  std::uint64_t sequence_ = 0;     // packages decoded on this connection
 
   mutable std::mutex mutex_;
   mutable std::condition_variable changed_;
   std::optional<Sample> latest_;
   bool running_ = false;
+  bool reading_ = false;  // a thread is in pump()
   std::uint64_t connections_ = 0;
   std::string lost_;
   std::string text_;

@@ -60,6 +60,9 @@ class TcpStream {
   // Reads what is available, up to buffer.size() bytes, waiting at most timeout_s for the first
   // byte (0 polls). `received` is set to the count (0 unless Ok).
   TcpStatus readSome(std::span<std::uint8_t> buffer, double timeout_s, std::size_t& received);
+  // Writes what the socket takes now without waiting; `sent` is the count (0 when its buffer is
+  // full). Ok unless the connection is gone.
+  TcpStatus writeSome(std::span<const std::uint8_t> bytes, std::size_t& sent);
   // Writes all of `bytes`, waiting at most timeout_s in total for the socket to take them.
   TcpStatus writeAll(std::span<const std::uint8_t> bytes, double timeout_s);
   TcpStatus writeAll(std::string_view bytes, double timeout_s);

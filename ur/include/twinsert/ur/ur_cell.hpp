@@ -44,9 +44,12 @@ struct UrCellOptions {
   double request_timeout_s = 2.0;        // per dashboard or gripper request
   double startup_step_timeout_s = 15.0;  // power on -> IDLE, brake release -> RUNNING, program connect
   int stale_periods = 3;                 // no RTDE package for this many periods: NotReady
-  // The program's watchdog: its read timeout, in control periods (UR_PROTOCOLS recommends 2-5;
-  // the robot clamps it to [period, 200 ms]).
+  // The program's watchdog: its read timeout is the larger of this many control periods and
+  // read_timeout_min_s (UR_PROTOCOLS fact 3: the robot clamps it to [period, 200 ms]; URCL's
+  // default is 20 ms). 4 periods is 32 ms on CB3; on e-Series 4 periods (8 ms) would halt the arm
+  // on one late wake-up of a stock kernel, so the 20 ms floor holds there.
   int read_timeout_periods = 4;
+  double read_timeout_min_s = 0.02;
   double ft_stale_s = 0.2;       // controller time without an FT300 frame: NotReady
   double reconnect_min_s = 0.2;  // back-off after a failed connect, doubling up to the max
   double reconnect_max_s = 5.0;

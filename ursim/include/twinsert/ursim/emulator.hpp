@@ -70,6 +70,9 @@ struct EmulatorOptions {
   std::uint64_t fault_seed = 1;             // RTDE jitter and garbage bytes
   // Log lines (no newline). Empty: written to stderr as "twinsert-ursim: ...".
   std::function<void(std::string_view)> log;
+  // SCHED_FIFO priority (1-99) of the threads on the servo path: the cycle thread and the reverse
+  // readers; 0 leaves them normal. Refusal (no privilege) is logged, not fatal.
+  int realtime_priority = 0;
 };
 
 // The default UR section of each arm when the cell file has none: arm i on 127.0.0.(2+i) with the
