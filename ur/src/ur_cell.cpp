@@ -197,15 +197,19 @@ UrCell::~UrCell() {
       a->stopping = true;
     }
     a->wake.notify_all();
+    // Tell the program to end, as URCL's stopControl does, so the arm stops at once.
+    a->reverse.send(stopMessage(), 0.05);
+    // Shut every link down first: a supervisor in a start-up step or a worker in a request then
+    // returns at once instead of at its timeout, so the server stops promptly.
+    a->reverse.close();
+    a->rtde.disconnect();
+    a->gripper.shutdown();
+    a->dashboard.shutdown();
+    a->ft.disconnect();
   }
   for (auto& a : arms_) {
     if (a->supervisor.joinable()) a->supervisor.join();
     if (a->gripper_worker.joinable()) a->gripper_worker.join();
-    // Tell the program to end, as URCL's stopControl does, so the arm stops at once.
-    a->reverse.send(stopMessage(), 0.05);
-    a->reverse.close();
-    a->rtde.disconnect();
-    a->ft.disconnect();
     a->gripper.disconnect();
     a->dashboard.disconnect();
   }

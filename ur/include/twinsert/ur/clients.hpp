@@ -68,6 +68,8 @@ class DashboardClient {
   // Connects and reads the banner. Empty string on success.
   std::string connect(const TcpEndpoint& robot, double timeout_s);
   void disconnect();
+  // Wakes a request in flight (it fails at once); safe from any thread. disconnect() after.
+  void shutdown() { stream_.shutdown(); }
   bool connected() const;
   // Sends the command and checks its reply. A lost connection or a timeout is UnexpectedReply
   // with `why` saying so (and the client disconnects).
@@ -84,6 +86,8 @@ class RobotiqClient {
  public:
   std::string connect(const TcpEndpoint& robot, double timeout_s);
   void disconnect();
+  // Wakes a request in flight (it fails at once); safe from any thread. disconnect() after.
+  void shutdown() { stream_.shutdown(); }
   bool connected() const;
   RobotiqCheck set(std::span<const RobotiqAssignment> assignments, double timeout_s);
   RobotiqCheck get(RobotiqVar var, double timeout_s);
