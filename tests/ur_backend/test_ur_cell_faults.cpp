@@ -42,9 +42,13 @@ bool ready(EmulatedUrCell& c, int arm) { return c.ur().status(arm).phase == ur::
 TEST(UrCellLifecycle, StartsUpFromPowerOffAndRefusesMotionUntilThen) {
   EmulatedUrCell c(emulatorOptions(ur::ControllerGeneration::Cb3, ursim::InitialRobotState::PowerOff));
   // Connected, not started: state streams, motion is refused with the reason.
+  // RTDE comes up first, then the other links: wait for both.
   ASSERT_TRUE(cycleUntil(
-      c, [&] { return c.read(0).robot_mode == core::RobotMode::PowerOff; }, 500));
-  EXPECT_EQ(c.ur().status(0).phase, ur::UrArmPhase::Connected);
+      c,
+      [&] {
+        return c.read(0).robot_mode == core::RobotMode::PowerOff && c.ur().status(0).phase == ur::UrArmPhase::Connected;
+      },
+      1000));
   const core::WriteResult w = c.write(0, core::ArmCommand::servo(c.read(0).q));
   EXPECT_EQ(w.error, core::CommandError::NotReady);
   EXPECT_NE(w.message.find("POWER_OFF"), std::string::npos) << w.message;
@@ -158,7 +162,8 @@ TEST(UrCellFaults, FramesSplitAtEveryByteChangeNothing) {
   EXPECT_TRUE(ready(c, 0));
   EXPECT_EQ(c.ur().status(0).missed_packages, 0u);
   ASSERT_TRUE(c.write(0, core::ArmCommand::gripperTo(0.03, 0.1, 50.0)).ok());
-  ASSERT_TRUE(cycleUntil(c, [&] { return c.read(0).gripper_status == core::GripperStatus::AtTarget; }, 1000));
+  ASSERT_TRUE(cycleUntil(
+      c, [&] { return c.read(0).gripper_status == core::GripperStatus::AtTarget; }, 1000));
   EXPECT_NEAR(c.read(0).gripper_width_m, 0.03, 1e-3);
 }
 
