@@ -9,7 +9,12 @@ namespace {
 template <ur::ControllerGeneration G>
 struct UrOnEmulator {
   static std::unique_ptr<core::Cell> make() {
-    auto cell = std::make_unique<EmulatedUrCell>(emulatorOptions(G));
+    ursim::EmulatorOptions o = emulatorOptions(G);
+    // A loaded CI machine can keep the PC from answering for a while; the suite's exact clock
+    // check wants no cycle missed. (Its tests never block the loop on the dashboard, which a
+    // lock-step cycle would wait out.)
+    o.lockstep_grace_s = 5.0;
+    auto cell = std::make_unique<EmulatedUrCell>(std::move(o));
     cell->startup();
     return cell;
   }
