@@ -145,6 +145,7 @@ void InsertionController::start(const core::ArmState& s) {
   pass_transition_ = false;
   p_cmd_ = p_start_;
   contact_travel_ = goal_.approach_distance_m;
+  surface_assumed_ = false;
   spiral_.reset();
   spiral_index_ = 0;
   result_ = InsertionResult{};
@@ -492,6 +493,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
   // already in the hole: straight to the insertion, whose speed does not wait for the bottom.
   if (guided() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
     contact_travel_ = goal_.approach_distance_m;
+    surface_assumed_ = true;
     p_cmd_ = p;
     enterImpedance(t, depth);
     return;
@@ -752,8 +754,17 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
 }
 
 void InsertionController::stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
-  if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m) {
+  // Depth from an assumed surface (no contact was felt) is only as good as the pre-assembly pose:
+  // a part handed over 0.5 mm short reached the nominal depth in free space and stopped 1 mm out
+  // of its socket (issue 19, power_plug and vacuum_tube, guided). Then the depth counts only once
+  // the part meets its stop.
+  if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m &&
+      (!surface_assumed_ || axial_force >= params_.contact_force_n)) {
     reachedDepth(t);
+    return;
+  }
+  if (surface_assumed_ && depth > goal_.insertion_depth_m + params_.approach_overtravel_m) {
+    abort(AbortReason::NoContact, "travelled past the full depth without meeting the stop", t);
     return;
   }
   const double seat_time = guided() ? params_.guided_seat_time_s : params_.seat_time_s;

@@ -13,6 +13,19 @@
 
 namespace twinsert::server {
 
+MatingError matingError(const core::Pose& T_world_assembly, const core::Pose& T_world_mating,
+                        const core::Pose& T_assembly_mating_reference, const Eigen::Vector3d& direction_assembly) {
+  const core::Pose T_assembly_mating = T_world_assembly.inverse() * T_world_mating;
+  const Eigen::Vector3d d = T_assembly_mating.translation() - T_assembly_mating_reference.translation();
+  const Eigen::Vector3d v = direction_assembly.normalized();
+  MatingError e;
+  e.axial_m = -d.dot(v);  // moving along the insertion direction closes the gap
+  e.lateral_m = (d - d.dot(v) * v).norm();
+  e.angle_rad =
+      Eigen::AngleAxisd(T_assembly_mating_reference.linear().transpose() * T_assembly_mating.linear()).angle();
+  return e;
+}
+
 protocol::Json Backend::reset(const protocol::ParamReader&) {
   throw protocol::ProtocolError(protocol::ErrorCode::NotSupported,
                                 "scene.reset is not supported on the " + kind() + " backend (twin only)");

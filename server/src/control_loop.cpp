@@ -80,6 +80,15 @@ void ControlLoop::publish(double work_s) {
     snapshot_.active_job.clear();
 }
 
+bool ControlLoop::cellAtRest() {
+  core::Cell& cell = backend_.cell();
+  for (int a = 0; a < static_cast<int>(cell.armNames().size()); ++a) {
+    const core::ArmState st = cell.read(a);
+    if (st.qd.cwiseAbs().maxCoeff() > 1e-9 || st.gripper_status == core::GripperStatus::Moving) return false;
+  }
+  return true;
+}
+
 void ControlLoop::run() {
   if (realtime_priority_ > 0) {
     if (const std::string why = ur::setThreadRealtimePriority(realtime_priority_); !why.empty())
@@ -125,7 +134,9 @@ void ControlLoop::run() {
       }
     }
     if (active_) stepJob(stopping);
-    backend_.cell().waitForNextCycle();
+    // Not paced, an idle cell at rest is not advanced: a job then starts from the same state
+    // however long planning (wall time) kept the loop idle, so results are reproducible.
+    if (active_ || realtime_ || backend_.pacedByCell() || !cellAtRest()) backend_.cell().waitForNextCycle();
     ++cycle_;
     const auto work_end = Clock::now();
     publish(std::chrono::duration<double>(work_end - cycle_start).count());
@@ -161,7 +172,7 @@ void ControlLoop::run() {
 }
 
 namespace {
-Json executionToJson(const planning::ExecutionResult& r) {
+Json executionToJson(const planning::ExecutionResult& r, const planning::Plan& plan) {
   Json steps = Json::array();
   for (const auto& s : r.steps)
     steps.push_back({{"index", s.index},
@@ -176,13 +187,22 @@ Json executionToJson(const planning::ExecutionResult& r) {
     if (stages.empty() || stages.back()["name"] != s.stage) stages.push_back({{"name", s.stage}, {"duration_s", 0.0}});
     stages.back()["duration_s"] = stages.back()["duration_s"].get<double>() + s.duration_s;
   }
+  // The failed step is not among the executed ones (it never finished): its kind from the plan.
+  Json failed_kind = nullptr;
+  if (r.failed_step >= 0 && r.failed_step < static_cast<int>(plan.steps.size()))
+    failed_kind = planning::stepKindName(plan.steps[static_cast<std::size_t>(r.failed_step)].kind);
   return Json{{"success", r.success},
               {"reached_insertion", r.reached_insertion},
               {"duration_s", r.duration_s},
               {"failed_step", r.failed_step},
+              {"failed_step_kind", failed_kind},
               {"message", r.failure_reason},
               {"stages", stages},
               {"steps", steps}};
+}
+
+Json matingErrorToJson(const MatingError& e, const char* axial_key) {
+  return Json{{"lateral_m", e.lateral_m}, {axial_key, e.axial_m}, {"angle_rad", e.angle_rad}};
 }
 }  // namespace
 
@@ -219,6 +239,7 @@ void ControlLoop::startJob(std::shared_ptr<Job> job) {
     return;
   }
   active_ = std::move(job);
+  preassembly_truth_ = backend_.trueMating(spec.assembly);
   // Enough for every phase at its timeout: no reallocation inside the loop in the common case.
   const auto& p = spec.parameters;
   const double budget_s = p.linear_timeout_s + p.spiral_timeout_s + p.impedance_timeout_s + 12.0;
@@ -251,6 +272,8 @@ void ControlLoop::startInsertion(const core::ArmState& state) {
       static_cast<std::size_t>((p.linear_timeout_s + p.spiral_timeout_s + p.impedance_timeout_s + 12.0) / period_) +
       16);
   controller_->start(state);
+  // Where the plan's execution really left the mating part: what the insertion has to absorb.
+  preassembly_truth_ = backend_.trueMating(spec.assembly);
   last_phase_ = controller_->phase();
   jobs_.setPhase(active_, std::string("insertion: ") + compliance::phaseName(last_phase_));
 }
@@ -312,7 +335,7 @@ void ControlLoop::stepPlan(bool stopping) {
   }
   if (!executor_->finished()) return;
   const planning::ExecutionResult& r = executor_->result();
-  Json exec = executionToJson(r);
+  Json exec = executionToJson(r, executor_->plan());
   const bool assemble = active_->record().kind == "assemble";
   if (r.success && assemble && r.reached_insertion && active_->spec()) {
     // Zero the wrist sensor with the part held and still, then hand over to the compliant phase.
@@ -415,6 +438,15 @@ void ControlLoop::finishJob(bool stopping) {
               {"yaw_turned_rad", r.final_yaw_rad},
               {"cycles", cycle_ + 1 - job_cycle_start_},
               {"missed_cycles", missed_ - job_missed_start_}};
+  // Ground truth where the backend has it: the error the insertion started from, and where it ended.
+  if (preassembly_truth_) {
+    result["preassembly_error"] = matingErrorToJson(preassembly_truth_->from_preassembly, "axial_m");
+    preassembly_truth_.reset();
+    if (auto final_truth = backend_.trueMating(active_->spec()->assembly)) {
+      result["final_error"] = matingErrorToJson(final_truth->from_assembled, "depth_short_m");
+      result["final_error"]["mated"] = final_truth->mated;
+    }
+  }
   if (!execution_result_.is_null()) {
     // assemble: the insertion's result, with the plan's execution beside it.
     Json insertion = result;

@@ -1,5 +1,7 @@
 #include "twinsert/server/twin_backend.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <map>
 
@@ -40,27 +42,35 @@ class TwinBackend final : public Backend {
   std::vector<std::string> partNames() const override { return part_names_; }
 
   std::optional<std::string> insertionStartError(const std::string& assembly) const override {
-    if (!pre_assembly_ || pre_assembly_->assembly != assembly)
+    if (!scene_assembly_ || !scene_assembly_->insertion_scenario || scene_assembly_->assembly != assembly)
       return "the scene holds no " + assembly + " insertion (scene.reset with scenario 'insertion' and assembly '" +
              assembly + "' puts its mating part at the pre-assembly pose)";
-    const PreAssembly& pa = *pre_assembly_;
-    const core::Pose T_assembly_mating = truePose(pa.assembly_part).inverse() * truePose(pa.mating_part);
-    const Eigen::Vector3d dp = T_assembly_mating.translation() - pa.T_assembly_mating.translation();
-    const double axial = dp.dot(pa.direction);
-    const double lateral = (dp - axial * pa.direction).norm();
-    const double angle =
-        Eigen::AngleAxisd(pa.T_assembly_mating.linear().transpose() * T_assembly_mating.linear()).angle();
+    const SceneAssembly& sa = *scene_assembly_;
+    const MatingError e = matingError(truePose(sa.assembly_part), truePose(sa.mating_part),
+                                      sa.T_assembly_mating_preassembly, sa.task->insertion_direction_assembly);
     // Wide enough for every scene error scene.reset allows (hole offset 10 mm, grasp offset 5 mm,
     // tilt 0.1 rad, yaw 0.2 rad), narrow enough to refuse a part left anywhere else.
-    if (lateral > 0.02 || std::abs(axial) > 0.02 || angle > 0.35) {
+    if (e.lateral_m > 0.02 || std::abs(e.axial_m) > 0.02 || e.angle_rad > 0.35) {
       char why[200];
       std::snprintf(why, sizeof why,
                     "%s is not at its pre-assembly pose over %s (off by %.1f mm sideways, %.1f mm along the "
                     "insertion, %.2f rad)",
-                    pa.mating_part.c_str(), pa.assembly_part.c_str(), lateral * 1e3, axial * 1e3, angle);
+                    sa.mating_part.c_str(), sa.assembly_part.c_str(), e.lateral_m * 1e3, -e.axial_m * 1e3, e.angle_rad);
       return std::string(why);
     }
     return std::nullopt;
+  }
+  std::optional<MatingTruth> trueMating(const std::string& assembly) const override {
+    if (!scene_assembly_ || scene_assembly_->assembly != assembly) return std::nullopt;
+    const SceneAssembly& sa = *scene_assembly_;
+    const core::Pose T_world_assembly = truePose(sa.assembly_part), T_world_mating = truePose(sa.mating_part);
+    const Eigen::Vector3d& direction = sa.task->insertion_direction_assembly;
+    MatingTruth t;
+    t.from_preassembly = matingError(T_world_assembly, T_world_mating, sa.T_assembly_mating_preassembly, direction);
+    t.from_assembled = matingError(T_world_assembly, T_world_mating, sa.task->T_assembly_mating_assembled, direction);
+    // The insertion trials' verdict (depth and every fit), so that both judge "mated" alike.
+    t.mated = twin::evaluateInsertion(*sa.task, T_world_assembly.inverse() * T_world_mating).inserted;
+    return t;
   }
   bool supportsReset() const override { return true; }
 
@@ -106,9 +116,7 @@ class TwinBackend final : public Backend {
       names.push_back("hole_block");
     }
     Json extra = Json::object();
-    std::string task_name, mating_name, assembly_name;  // insertion scenario: what pre-assembly means
-    Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
-    core::Pose T_pre = core::Pose::Identity();
+    std::optional<SceneAssembly> scene_assembly;
     if (scenario == "table") {
       // Both parts of an assembly dropped at seeded random stable poses on the table (the
       // placement error of `errors` on top), arms at home: the start of the whole assembly job.
@@ -131,6 +139,15 @@ class TwinBackend final : public Backend {
       for (int i = 0; i < 25; ++i) fresh->waitForNextCycle();  // settle on the table
       names = {a.mating.name, a.assembly.name};
       extra = Json{{"assembly", name}};
+      // What the insertion of these parts means (its frames, depth and fits), for the ground truth.
+      auto task = tasks_.find(name);
+      if (task == tasks_.end())
+        task =
+            tasks_
+                .emplace(name,
+                         std::make_shared<const twin::InsertionTask>(twin::taskFromAssembly(description_, a, "right")))
+                .first;
+      scene_assembly = sceneAssembly(task->second, false);
     }
     if (scenario == "insertion") {
       // The mating part held by `arm` at its pre-assembly pose over the assembly part, whose true
@@ -166,12 +183,7 @@ class TwinBackend final : public Backend {
       if (!scene.grasped)
         throw ProtocolError(ErrorCode::BackendFault, "insertion scene: the gripper did not close on the part");
       names = {task.assembly.name, task.mating.name};
-      task_name = task.name;
-      mating_name = task.mating.name;
-      assembly_name = task.assembly.name;
-      direction = task.insertion_direction_assembly.normalized();
-      T_pre = task.T_assembly_mating_assembled;
-      T_pre.translation() -= direction * task.pre_assembly_offset_m;
+      scene_assembly = sceneAssembly(std::make_shared<const twin::InsertionTask>(task), true);
       extra = Json{{"assembly", task.name},
                    {"arm", arm},
                    {"insertion_depth_m", task.insertion_depth_m},
@@ -180,8 +192,7 @@ class TwinBackend final : public Backend {
     twin_ = std::move(fresh);
     config_ = config;
     part_names_ = names;
-    pre_assembly_.reset();
-    if (scenario == "insertion") pre_assembly_ = PreAssembly{task_name, mating_name, assembly_name, T_pre, direction};
+    scene_assembly_ = std::move(scene_assembly);
     Json result{{"seed", config.seed}, {"scenario", scenario}, {"parts", names}};
     if (!extra.empty()) result[scenario == "table" ? "table" : "insertion"] = extra;
     return result;
@@ -192,15 +203,23 @@ class TwinBackend final : public Backend {
   twin::TwinConfig config_;
   std::unique_ptr<twin::TwinCell> twin_;
   std::vector<std::string> part_names_;
-  // The insertion scenario's pre-assembly relation, for insertionStartError.
-  struct PreAssembly {
+  // The assembly of the scene (scenario table or insertion), for trueMating and insertionStartError.
+  struct SceneAssembly {
     std::string assembly, mating_part, assembly_part;
-    core::Pose T_assembly_mating;  // mating part in the assembly part's frame at pre-assembly
-    Eigen::Vector3d direction;     // insertion direction, assembly part frame
+    std::shared_ptr<const twin::InsertionTask> task;  // the insertion: frames, depth, fits
+    core::Pose T_assembly_mating_preassembly;         // mating part in the assembly part's frame
+    bool insertion_scenario;                          // the mating part was put in the hand at pre-assembly
   };
-  std::optional<PreAssembly> pre_assembly_;
+  static SceneAssembly sceneAssembly(std::shared_ptr<const twin::InsertionTask> task, bool insertion_scenario) {
+    core::Pose T_pre = task->T_assembly_mating_assembled;
+    T_pre.translation() -= task->insertion_direction_assembly.normalized() * task->pre_assembly_offset_m;
+    return SceneAssembly{task->name, task->mating.name, task->assembly.name, task, T_pre, insertion_scenario};
+  }
+  std::optional<SceneAssembly> scene_assembly_;
   // Analysed assemblies for the table scenario's pose sampling (grasps, placements).
   std::map<std::string, std::unique_ptr<planning::AssemblyPlanner>> planners_;
+  std::map<std::string, std::shared_ptr<const twin::InsertionTask>>
+      tasks_;  // and their insertions, for the ground truth
 };
 
 }  // namespace

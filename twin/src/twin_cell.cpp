@@ -143,6 +143,18 @@ struct TwinCell::Impl {
     Vector6d wrench_sum = Vector6d::Zero();
     Vector6d wrench_period = Vector6d::Zero();
     int wrench_count = 0;
+    // External force of the last substeps, for the protective stop's window (a ring).
+    std::vector<Eigen::Vector3d> stop_window;
+    std::size_t stop_window_next = 0;
+    // The mean external force over the protective stop's window, this substep's included.
+    double windowedForce(const Eigen::Vector3d& force) {
+      if (stop_window.empty()) return force.norm();
+      stop_window[stop_window_next] = force;
+      stop_window_next = (stop_window_next + 1) % stop_window.size();
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const Eigen::Vector3d& f : stop_window) sum += f;
+      return sum.norm() / static_cast<double>(stop_window.size());
+    }
 
     Arm(const core::ArmDescription& d, const core::ArmKinematics& kin, const ServoParams& sp,
         const core::Joint6& qd_max, const core::Joint6& lo, const core::Joint6& hi, const FtSensorParams& fp,
@@ -251,6 +263,9 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
   if (std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0) {
     throw std::invalid_argument("TwinConfig: control_period_s must be a whole multiple of physics_dt_s");
   }
+  if (!(config_.protective_stop_window_s >= 0.0 && config_.protective_stop_window_s <= 0.1)) {
+    throw std::invalid_argument("TwinConfig: protective_stop_window_s must be in [0, 0.1]");
+  }
   Impl& w = *impl_;
   w.substeps = static_cast<int>(std::round(ratio));
   w.rng_placement.seed(splitmix64(config_.seed ^ 0x1001));
@@ -312,6 +327,9 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
                         ft_seed);
     Impl::Arm& arm = w.arms.back();
     arm.limits = lim;
+    arm.stop_window.assign(
+        static_cast<std::size_t>(std::max(1.0, std::round(config_.protective_stop_window_s / config_.physics_dt_s))),
+        Eigen::Vector3d::Zero());
     // Calibration error: the true base differs from the calibrated one by a small rigid motion.
     Eigen::Vector3d dp, dr;
     for (int i = 0; i < 3; ++i) dp[i] = config_.errors.base_position_sigma_m * normal(rng_base);
@@ -439,6 +457,8 @@ core::WriteResult TwinCell::unlockProtectiveStop(int arm_index) {
       return core::WriteResult::fail(core::CommandError::NotReady, "arm is still braking");
     }
     arm.safety_mode = core::SafetyMode::Normal;
+    // The forces that tripped the stop are history: a fresh window after the unlock.
+    std::fill(arm.stop_window.begin(), arm.stop_window.end(), Eigen::Vector3d::Zero());
   }
   return {};
 }
@@ -724,7 +744,7 @@ void TwinCell::waitForNextCycle() {
           ++arm.slip_events;
         }
       }
-      const double external_force = wr.head<3>().norm();
+      const double external_force = arm.windowedForce(wr.head<3>());
       // Tool weight and inertia (centre-of-mass acceleration by finite differences of the kinematic motion).
       const core::RobotModel& model = *arm.desc->model;
       for (size_t t = 0; t < arm.tool_links.size(); ++t) {
@@ -748,7 +768,8 @@ void TwinCell::waitForNextCycle() {
       arm.wrench_sum += wrench_sensor;
       ++arm.wrench_count;
 
-      // Protective stop on an excessive true contact force, as the UR controller does.
+      // Protective stop on an excessive true contact force, as the UR controller does, on the
+      // force averaged over protective_stop_window_s.
       if (arm.safety_mode == core::SafetyMode::Normal && external_force > config_.protective_stop_force_n) {
         arm.safety_mode = core::SafetyMode::ProtectiveStop;
         arm.servo.stop();

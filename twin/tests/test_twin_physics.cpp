@@ -508,5 +508,18 @@ TEST(TwinPhysics, LibraryPartModelBecomesATwinBody) {
       << "same part name twice";
 }
 
+// The protective stop's averaging window (TwinConfig::protective_stop_window_s) is checked; zero
+// means one physics step, as before the window existed.
+TEST(TwinPhysics, ProtectiveStopWindowIsValidated) {
+  TwinConfig bad;
+  bad.protective_stop_window_s = 0.5;
+  EXPECT_THROW(TwinCell(loadTestCell(), bad), std::invalid_argument);
+  bad.protective_stop_window_s = -0.001;
+  EXPECT_THROW(TwinCell(loadTestCell(), bad), std::invalid_argument);
+  TwinConfig single;
+  single.protective_stop_window_s = 0.0;
+  EXPECT_NO_THROW(TwinCell(loadTestCell(), single));
+}
+
 }  // namespace
 }  // namespace twinsert::twin

@@ -638,27 +638,29 @@ struct CollisionWorld::Impl {
   // cores are closer than the two margins. GJK failing means touching cores: counted as contact.
   // Bullet's GJK pair detector with its early exit once a separating plane clears the margins;
   // when the cores touch or intersect it asks the penetration solver, and that alone answers yes.
-  bool piecesOverlap(const PieceInstance& a, const PieceInstance& b) {
+  bool piecesOverlap(const PieceInstance& a, const PieceInstance& b, double clearance) {
     overlap_probe.called = false;
     btGjkPairDetector detector(a.piece->shape.get(), b.piece->shape.get(), &simplex, &overlap_probe);
     btGjkPairDetector::ClosestPointInput input;
     input.m_transformA = a.T_world_piece;
     input.m_transformB = b.T_world_piece;
-    const double reach = a.piece->margin + b.piece->margin;
+    const double reach = a.piece->margin + b.piece->margin + clearance;
     input.m_maximumDistanceSquared = reach * reach;
     btPointCollector out;
     detector.getClosestPoints(input, out, nullptr);
-    return overlap_probe.called || (out.m_hasResult && out.m_distance < 0.0);
+    return overlap_probe.called || (out.m_hasResult && out.m_distance < clearance);
   }
 
-  bool objectsOverlap(const Object& a, const Object& b) {
+  // Closer than `clearance` (0: overlapping). The edge-edge axes only prove separation at zero
+  // padding, so a padded test uses the face axes alone.
+  bool objectsOverlap(const Object& a, const Object& b, double clearance = 0.0) {
     // With one piece on each side the piece test below is the same test.
     const bool compound = a.pieces.size() > 1 || b.pieces.size() > 1;
-    if (compound && boxesApart(a.box, b.box, 0.0, false)) return false;
+    if (compound && boxesApart(a.box, b.box, clearance, false)) return false;
     for (const auto& pa : a.pieces) {
       for (const auto& pb : b.pieces) {
-        if (boxesApart(pa.box, pb.box, 0.0, true)) continue;
-        if (piecesOverlap(pa, pb)) return true;
+        if (boxesApart(pa.box, pb.box, clearance, clearance == 0.0)) continue;
+        if (piecesOverlap(pa, pb, clearance)) return true;
       }
     }
     return false;
@@ -684,19 +686,62 @@ struct CollisionWorld::Impl {
   }
 
   // Index into candidates of a colliding pair, -1 if none.
-  int firstCollision() {
+  int firstCollision(double clearance = 0.0) {
     prepare();
     const size_t n = candidates.size();
     size_t i = last_hit < n ? last_hit : 0;
     for (size_t k = 0; k < n; ++k) {
       const CandidatePair& c = candidates[i];
-      if (objectsOverlap(objects[c.a], objects[c.b])) {
+      if (objectsOverlap(objects[c.a], objects[c.b], clearance)) {
         last_hit = i;
         return static_cast<int>(i);
       }
       if (++i == n) i = 0;
     }
     return -1;
+  }
+
+  // The checked pair at the smallest signed distance below max_distance; with arm >= 0 only pairs
+  // with an object that moves with that arm (its moving links and the parts it holds).
+  DistanceResult minimumDistance(double max_distance, int arm) {
+    if (!(max_distance > 0.0) || !std::isfinite(max_distance))
+      throw std::invalid_argument("CollisionWorld: max_distance " + std::to_string(max_distance) +
+                                  " must be positive and finite");
+    prepare();
+    auto movesWith = [arm](const Object& o) { return o.moves && o.arm == arm; };
+    double best = max_distance;
+    int best_pair = -1;
+    Eigen::Vector3d best_a, best_b;
+    for (size_t i = 0; i < candidates.size(); ++i) {
+      const Object& a = objects[candidates[i].a];
+      const Object& b = objects[candidates[i].b];
+      if (arm >= 0 && !movesWith(a) && !movesWith(b)) continue;
+      // Negative distances (penetration) are never pruned: pad stays at least zero.
+      if (boxesApart(a.box, b.box, std::max(best, 0.0), false)) continue;
+      for (const auto& pa : a.pieces) {
+        for (const auto& pb : b.pieces) {
+          if (boxesApart(pa.box, pb.box, std::max(best, 0.0), false)) continue;
+          double d;
+          Eigen::Vector3d xa, xb;
+          if (pieceDistance(pa, pb, best, d, xa, xb)) {
+            best = d;
+            best_pair = static_cast<int>(i);
+            best_a = xa;
+            best_b = xb;
+          }
+        }
+      }
+    }
+    DistanceResult r;
+    if (best_pair < 0) return r;
+    const CollisionPair names = pairNames(best_pair);
+    r.found = true;
+    r.distance = best;
+    r.object_a = names.object_a;
+    r.object_b = names.object_b;
+    r.point_a_world = best_a;
+    r.point_b_world = best_b;
+    return r;
   }
 
   CollisionPair pairNames(int candidate) const {
@@ -1029,7 +1074,12 @@ bool CollisionWorld::isCollisionAllowed(std::string_view a, std::string_view b) 
 
 // ---- queries
 
-bool CollisionWorld::inCollision() { return impl_->firstCollision() >= 0; }
+bool CollisionWorld::inCollision(double clearance_m) {
+  if (!(clearance_m >= 0.0) || !std::isfinite(clearance_m))
+    throw std::invalid_argument("CollisionWorld: clearance " + std::to_string(clearance_m) +
+                                " must be >= 0 and finite");
+  return impl_->firstCollision(clearance_m) >= 0;
+}
 
 std::vector<CollisionPair> CollisionWorld::collidingPairs() {
   Impl& w = *impl_;
@@ -1042,45 +1092,43 @@ std::vector<CollisionPair> CollisionWorld::collidingPairs() {
   return out;
 }
 
-DistanceResult CollisionWorld::minimumDistance(double max_distance) {
+DistanceResult CollisionWorld::minimumDistance(double max_distance) { return impl_->minimumDistance(max_distance, -1); }
+
+DistanceResult CollisionWorld::armClearance(std::string_view arm, double max_distance) {
+  return impl_->minimumDistance(max_distance, impl_->armIndex(arm));
+}
+
+double CollisionWorld::sweepRadius(std::string_view arm) {
   Impl& w = *impl_;
-  if (!(max_distance > 0.0) || !std::isfinite(max_distance))
-    throw std::invalid_argument("CollisionWorld: max_distance " + std::to_string(max_distance) +
-                                " must be positive and finite");
+  const int index = w.armIndex(arm);
   w.prepare();
-  double best = max_distance;
-  int best_pair = -1;
-  Eigen::Vector3d best_a, best_b;
-  for (size_t i = 0; i < w.candidates.size(); ++i) {
-    const Object& a = w.objects[w.candidates[i].a];
-    const Object& b = w.objects[w.candidates[i].b];
-    // Negative distances (penetration) are never pruned: pad stays at least zero.
-    const double pad = std::max(best, 0.0);
-    if (boxesApart(a.box, b.box, pad, false)) continue;
-    for (const auto& pa : a.pieces) {
-      for (const auto& pb : b.pieces) {
-        if (boxesApart(pa.box, pb.box, std::max(best, 0.0), false)) continue;
-        double d;
-        Eigen::Vector3d xa, xb;
-        if (w.pieceDistance(pa, pb, best, d, xa, xb)) {
-          best = d;
-          best_pair = static_cast<int>(i);
-          best_a = xa;
-          best_b = xb;
-        }
-      }
+  const ArmState& a = w.arms[static_cast<size_t>(index)];
+  const ArmModel& m = *a.m;
+  // A link is distal to joint j when the joint's child link is among its ancestors (or itself).
+  auto distal = [&](int link, int child) {
+    for (int l = link; l >= 0; l = m.fk[static_cast<size_t>(l)].parent)
+      if (l == child) return true;
+    return false;
+  };
+  double sum = 0.0;
+  for (int j = 0; j < 6; ++j) {
+    int child = -1;
+    for (int l = 0; l < m.link_count && child < 0; ++l)
+      if (m.fk[static_cast<size_t>(l)].source == m.arm_actuated[static_cast<size_t>(j)] &&
+          m.fk[static_cast<size_t>(l)].type != core::JointType::Fixed)
+        child = l;
+    if (child < 0) continue;
+    // The child frame's origin lies on the joint axis (URDF), so distances to it bound the radius.
+    const Eigen::Vector3d o = a.T_world_link[static_cast<size_t>(child)].translation();
+    double r = 0.0;
+    for (const Object& obj : w.objects) {
+      const bool held = obj.kind == ObjectKind::Part && obj.arm == index;
+      const bool link = obj.kind == ObjectKind::ArmLink && obj.arm == index && distal(obj.link, child);
+      if (held || link) r = std::max(r, (obj.box.center - o).norm() + obj.box.radius);
     }
+    sum += r;
   }
-  DistanceResult r;
-  if (best_pair < 0) return r;
-  const CollisionPair names = w.pairNames(best_pair);
-  r.found = true;
-  r.distance = best;
-  r.object_a = names.object_a;
-  r.object_b = names.object_b;
-  r.point_a_world = best_a;
-  r.point_b_world = best_b;
-  return r;
+  return sum;
 }
 
 bool CollisionWorld::dualArmInCollision(const core::Joint6& q_left, const core::Joint6& q_right) {
@@ -1089,7 +1137,8 @@ bool CollisionWorld::dualArmInCollision(const core::Joint6& q_left, const core::
 }
 
 SegmentCheckResult CollisionWorld::checkArmSegment(std::string_view arm, const core::Joint6& q_from,
-                                                   const core::Joint6& q_to, double max_joint_step) {
+                                                   const core::Joint6& q_to, double max_joint_step,
+                                                   double clearance_m) {
   Impl& w = *impl_;
   ArmState& a = w.arms[w.armIndex(arm)];
   if (!(max_joint_step > 0.0) || !std::isfinite(max_joint_step))
@@ -1097,6 +1146,9 @@ SegmentCheckResult CollisionWorld::checkArmSegment(std::string_view arm, const c
                                 " must be positive and finite");
   if (!q_from.allFinite() || !q_to.allFinite())
     throw std::invalid_argument("CollisionWorld: segment of arm '" + a.name + "' has non-finite joint values");
+  if (!(clearance_m >= 0.0) || !std::isfinite(clearance_m))
+    throw std::invalid_argument("CollisionWorld: clearance " + std::to_string(clearance_m) +
+                                " must be >= 0 and finite");
   const core::Joint6 delta = q_to - q_from;
   const double steps = std::ceil(delta.cwiseAbs().maxCoeff() / max_joint_step);
   constexpr double kMaxSteps = 1e7;
@@ -1113,7 +1165,7 @@ SegmentCheckResult CollisionWorld::checkArmSegment(std::string_view arm, const c
     const core::Joint6 q = q_from + t * delta;
     w.setArmModelVector(a, q.data(), nullptr);
     ++result.states_checked;
-    const int hit = w.firstCollision();
+    const int hit = w.firstCollision(clearance_m);
     if (hit >= 0) {
       result.collision_free = false;
       result.first_collision_fraction = t;

@@ -72,17 +72,18 @@ core::Joint6 toJoint6(const ob::State* state) {
 
 class ArmValidityChecker : public ob::StateValidityChecker {
  public:
-  ArmValidityChecker(const ob::SpaceInformationPtr& si, CollisionWorld& world, std::string_view arm)
-      : ob::StateValidityChecker(si), world_(&world), arm_(arm) {}
+  ArmValidityChecker(const ob::SpaceInformationPtr& si, CollisionWorld& world, std::string_view arm, double clearance)
+      : ob::StateValidityChecker(si), world_(&world), arm_(arm), clearance_(clearance) {}
   bool isValid(const ob::State* state) const override {
     const double* v = state->as<ob::RealVectorStateSpace::StateType>()->values;
     world_->setArmJoints(arm_, core::Joint6(v[0], v[1], v[2], v[3], v[4], v[5]));
-    return !world_->inCollision();
+    return !world_->inCollision(clearance_);
   }
 
  private:
   CollisionWorld* world_;  // OMPL's interface is const; the world's queries update caches
   std::string arm_;
+  double clearance_;
 };
 
 // Edges checked at states no further apart than `step` on every joint (the max-norm resolution the
@@ -91,8 +92,9 @@ class ArmValidityChecker : public ob::StateValidityChecker {
 // then the interior coarse to fine, so most colliding edges are rejected after a few states.
 class MaxNormMotionValidator : public ob::MotionValidator {
  public:
-  MaxNormMotionValidator(const ob::SpaceInformationPtr& si, CollisionWorld& world, std::string_view arm, double step)
-      : ob::MotionValidator(si), world_(&world), arm_(arm), step_(step) {}
+  MaxNormMotionValidator(const ob::SpaceInformationPtr& si, CollisionWorld& world, std::string_view arm, double step,
+                         double clearance)
+      : ob::MotionValidator(si), world_(&world), arm_(arm), step_(step), clearance_(clearance) {}
 
   bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
     const core::Joint6 a = toJoint6(s1), d = toJoint6(s2) - a;
@@ -127,11 +129,12 @@ class MaxNormMotionValidator : public ob::MotionValidator {
   }
   bool valid(const core::Joint6& q) const {
     world_->setArmJoints(arm_, q);
-    return !world_->inCollision();
+    return !world_->inCollision(clearance_);
   }
   CollisionWorld* world_;
   std::string arm_;
   double step_;
+  double clearance_;
 };
 
 void setState(ob::State* state, const core::Joint6& q) {
@@ -148,6 +151,8 @@ void checkOptions(const RrtConnectOptions& o, const ArmJointLimits& limits) {
     throw std::invalid_argument("planArmMotion: check_step_rad must be positive");
   if (!(o.simplify_budget_s >= 0.0) || !std::isfinite(o.simplify_budget_s))
     throw std::invalid_argument("planArmMotion: simplify_budget_s must be >= 0");
+  if (!(o.clearance_m >= 0.0 && o.clearance_m <= 0.05))
+    throw std::invalid_argument("planArmMotion: clearance_m must lie in [0, 0.05]");
   for (int i = 0; i < 6; ++i)
     if (!(limits.lower[i] <= limits.upper[i]) || !std::isfinite(limits.lower[i]) || !std::isfinite(limits.upper[i]))
       throw std::invalid_argument("planArmMotion: limits of joint " + std::to_string(i + 1) + " are not an interval");
@@ -165,12 +170,29 @@ std::string checkEndpoint(CollisionWorld& world, std::string_view arm, const cor
 }
 
 bool segmentsFree(CollisionWorld& world, std::string_view arm, const std::vector<core::Joint6>& path,
-                  const ArmJointLimits& limits, double step) {
+                  const ArmJointLimits& limits, double step, double clearance) {
   for (size_t k = 0; k < path.size(); ++k) {
     if (!detail::limitViolation(path[k], limits).empty()) return false;
-    if (k > 0 && !world.checkArmSegment(arm, path[k - 1], path[k], step).collision_free) return false;
+    if (k > 0 && !world.checkArmSegment(arm, path[k - 1], path[k], step, clearance).collision_free) return false;
   }
   return true;
+}
+
+// Below this the endpoints leave no clearance worth keeping: the search only avoids contact.
+constexpr double kMinUsefulClearance = 2e-4;
+
+// The clearance the search keeps (RrtConnectOptions::clearance_m): the option, but at most half
+// what the start and the goal have, so that both stay valid states of the search.
+double searchClearance(CollisionWorld& world, std::string_view arm, const core::Joint6& start, const core::Joint6& goal,
+                       double wanted) {
+  if (wanted <= 0.0) return 0.0;
+  double c = wanted;
+  for (const core::Joint6& q : {start, goal}) {
+    world.setArmJoints(arm, q);
+    const DistanceResult d = world.armClearance(arm, 2.0 * wanted);
+    if (d.found) c = std::min(c, 0.5 * d.distance);
+  }
+  return c >= kMinUsefulClearance ? c : 0.0;
 }
 
 std::vector<core::Joint6> toPath(const og::PathGeometric& path) {
@@ -199,8 +221,18 @@ MotionPlanResult planArmMotion(CollisionWorld& world, std::string_view arm, cons
   if (std::string why = checkEndpoint(world, arm, start, limits, "start"); !why.empty()) return fail(why);
   if (std::string why = checkEndpoint(world, arm, goal, limits, "goal"); !why.empty()) return fail(why);
 
+  const double clearance = searchClearance(world, arm, start, goal, options.clearance_m);
+  // The returned path keeps half the search's clearance on every configuration, not only at the
+  // checked ones (certifyClearance); without a clearance, the segment check is the guarantee.
+  auto certified = [&](const std::vector<core::Joint6>& path) {
+    if (clearance <= 0.0) return true;
+    const ClearanceCertificate cert = certifyClearance(world, arm, path, 0.5 * clearance);
+    if (cert.certified) result.certified_clearance_m = 0.5 * clearance;
+    return cert.certified;
+  };
   // Many planner queries (approach, retreat, short transfers) are straight lines already.
-  if (world.checkArmSegment(arm, start, goal, options.check_step_rad).collision_free) {
+  if (world.checkArmSegment(arm, start, goal, options.check_step_rad, clearance).collision_free &&
+      certified({start, goal})) {
     result.success = true;
     result.path = {start, goal};
     result.planning_time_s = secondsSince(t0);
@@ -228,8 +260,8 @@ MotionPlanResult planArmMotion(CollisionWorld& world, std::string_view arm, cons
       [seed](const ob::StateSpace* s) { return std::make_shared<SeededSampler>(s, streamSeed(seed, 0)); });
 
   auto si = std::make_shared<ob::SpaceInformation>(space);
-  si->setStateValidityChecker(std::make_shared<ArmValidityChecker>(si, world, arm));
-  si->setMotionValidator(std::make_shared<MaxNormMotionValidator>(si, world, arm, options.check_step_rad));
+  si->setStateValidityChecker(std::make_shared<ArmValidityChecker>(si, world, arm, clearance));
+  si->setMotionValidator(std::make_shared<MaxNormMotionValidator>(si, world, arm, options.check_step_rad, clearance));
   si->setup();
 
   auto pdef = std::make_shared<ob::ProblemDefinition>(si);
@@ -276,7 +308,7 @@ MotionPlanResult planArmMotion(CollisionWorld& world, std::string_view arm, cons
   auto finish = [&](std::vector<core::Joint6> path) {
     path.front() = start;
     path.back() = goal;
-    if (!segmentsFree(world, arm, path, limits, options.check_step_rad)) return false;
+    if (!segmentsFree(world, arm, path, limits, options.check_step_rad, clearance) || !certified(path)) return false;
     result.path = std::move(path);
     return true;
   };
@@ -285,7 +317,14 @@ MotionPlanResult planArmMotion(CollisionWorld& world, std::string_view arm, cons
     result.planning_time_s = secondsSince(t0);
     return result;
   }
-  return fail("planned path failed re-validation at check_step_rad " + detail::formatNumber(options.check_step_rad));
+  std::string why =
+      "planned path failed re-validation at check_step_rad " + detail::formatNumber(options.check_step_rad);
+  if (clearance > 0.0) {
+    why += " or its certificate of ";
+    why += detail::formatNumber(0.5 * clearance * 1e3);
+    why += " mm clearance";
+  }
+  return fail(why);
 }
 
 }  // namespace twinsert::planning

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <queue>
@@ -157,6 +158,32 @@ std::vector<Grasp> axialGrasps(const core::PartModel& part, const GripperModel& 
   return out;
 }
 
+// For a reorientation: a small block handed over across opposite faces needs each hand to hold
+// only its own end, but the sampled grasps of a small part reach deep (their pads would overlap).
+// Variants of grasps `from` backed off along the approach by 4 and 8 mm, kept while the pads still
+// hold 6 mm of the part and still close on it at the same width (free at the jaw width, touching
+// 1 mm narrower).
+std::vector<Grasp> shallowGrasps(const core::PartModel& part, const GripperModel& gripper,
+                                 const std::vector<Grasp>& grasps, const std::vector<int>& from) {
+  std::vector<Grasp> out;
+  for (int i : from) {
+    const Grasp& g = grasps[static_cast<size_t>(i)];
+    const Pose T_tcp_part = g.T_part_tcp.inverse();
+    double near = std::numeric_limits<double>::infinity();  // the part's side facing the palm
+    for (const Eigen::Vector3d& v : part.mesh.vertices) near = std::min(near, (T_tcp_part * v).z());
+    for (const double setback : {0.004, 0.008}) {
+      if (gripper.pad().z_max - (near + setback) < 0.006) break;
+      Grasp v = g;
+      v.T_part_tcp.translation() -= setback * g.T_part_tcp.linear().col(2);
+      if (handCollidesWithPart(part.mesh, gripper, v.T_part_tcp, g.jaw_width + 0.0006) ||
+          !handCollidesWithPart(part.mesh, gripper, v.T_part_tcp, g.jaw_width - 0.001))
+        continue;
+      out.push_back(v);
+    }
+  }
+  return out;
+}
+
 // Greedy diverse subset: best-scoring first, skipping grasps that are near-copies of one taken
 // (approach and closing axes within 25° and TCP within 1 cm), so the graph sees many hand poses.
 std::vector<int> diverseGrasps(const std::vector<Grasp>& grasps, const std::vector<int>& candidates, int count) {
@@ -224,9 +251,11 @@ enum class PoseKind { Initial, Handover, Placement, Goal };
 struct PartPose {
   PoseKind kind = PoseKind::Initial;
   Pose T_world_part = Pose::Identity();
-  std::string name;  // "initial", "handover 2", "placement 5", "goal"
-  int placement = -1;
-  bool onTable() const { return kind == PoseKind::Initial || kind == PoseKind::Placement; }
+  std::string name;    // "initial", "handover 2", "placement 5", "goal"
+  int placement = -1;  // stable placement of a table pose (a goal with one rests on the table)
+  bool onTable() const {
+    return kind == PoseKind::Initial || kind == PoseKind::Placement || (kind == PoseKind::Goal && placement >= 0);
+  }
 };
 
 // A grasp of one arm at one part pose, with its configurations.
@@ -257,7 +286,8 @@ struct PartProblem {
   // Mating only: the pre-assembly and assembled poses below the staging pose.
   Pose T_world_preassembly = Pose::Identity();
   Pose T_world_assembled = Pose::Identity();
-  // Assembly only: the mating arm holding its part at the staging pose, and its descent.
+  // Assembly only: the mating arm holding its part at the staging pose, and its descent; -1: the
+  // other part rests on the table at T_world_other_part.
   int other_arm = -1;
   int other_grasp = -1;
   const Node* other_goal = nullptr;
@@ -265,6 +295,9 @@ struct PartProblem {
   Pose T_world_other_part = Pose::Identity();
   double other_radius = 0.0;
   std::uint64_t salt = 0;  // varies the sampled poses between the attempts of one job
+  // Reorientation: the goal is the part resting in this stable placement (at its initial spot or
+  // at sampled table positions), released, the hand back at rest; -1: held at T_world_goal.
+  int goal_placement = -1;
 };
 
 struct PartPlanOutcome {
@@ -272,7 +305,8 @@ struct PartPlanOutcome {
   std::string failure_reason;
   std::vector<PlanStep> steps;
   std::vector<GraspUse> grasps;
-  Node goal;  // the goal node reached
+  Node goal;                                     // the goal node reached
+  Pose T_world_goal_reached = Pose::Identity();  // where the part is at that node
   int handovers = 0, placements = 0;
   double best_handover_angle = -1.0;
   bool initial_blocked = false;  // no arm of the problem takes the part at its initial pose
@@ -307,6 +341,7 @@ void checkOptions(const AssemblyPlannerOptions& o) {
   if (!(o.rrt.time_budget_s > 0.0)) fail("rrt.time_budget_s must be > 0");
   if (!(o.rrt.range_rad > 0.0)) fail("rrt.range_rad must be > 0");
   if (!(o.rrt.check_step_rad > 0.0 && o.rrt.check_step_rad <= 0.1)) fail("rrt.check_step_rad must lie in (0, 0.1]");
+  if (!(o.rrt.clearance_m >= 0.0 && o.rrt.clearance_m <= 0.05)) fail("rrt.clearance_m must lie in [0, 0.05]");
 }
 
 struct AssemblyPlanner::Impl {
@@ -585,7 +620,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
 
   // World for this part: the other part where it is (on the table, or held at staging).
   auto setOtherPart = [&]() {
-    if (P.mating) {
+    if (P.other_arm < 0) {
       if (world_.attachedArm(other_part)) world_.detachPart(other_part);
       world_.setPartPose(other_part, P.T_world_other_part);
     } else {
@@ -598,7 +633,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
   // Arms not involved wait at rest.
   auto restArms = [&]() {
     for (int a = 0; a < kArmCount; ++a) {
-      if (!P.mating && a == P.other_arm) continue;
+      if (a == P.other_arm) continue;
       setArm(a, P.rest[static_cast<size_t>(a)]);
       setJaw(a, impl_.cell.arm(kArmNames[a]).jaw_max_width);
     }
@@ -631,27 +666,36 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         G.poses.push_back({PoseKind::Handover, T, "handover " + std::to_string(++handover_count), -1});
       }
     }
-    int placement_count = 0;
+    int placement_count = 0, goal_count = 0;
+    // Stable placement pl with its centre of mass over p (on the top) at a yaw; 0.5 mm above the
+    // top: the part is set down, not pushed into the table.
+    auto tablePose = [&](int pl, const Eigen::Vector3d& p, double yaw) {
+      Pose T_world_table = Pose::Identity();
+      T_world_table.translation() = p;
+      T_world_table.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      return translated(T_world_table * D.placements[static_cast<size_t>(pl)].T_table_part,
+                        Eigen::Vector3d(0, 0, 0.0005));
+    };
+    std::uniform_real_distribution<double> uyaw(-kPi, kPi);
     // `positions` table poses of stable placement pl, each at a random position and yaw; on the
-    // given arm's side of the table (-1: the part's only arm, or either side).
-    auto addPlacementPoses = [&](int pl, int positions, int arm_side) {
-      std::uniform_real_distribution<double> ux(0.22, 0.40), uy(0.06, 0.28), uyaw(-kPi, kPi);
+    // given arm's side of the table (-1: the part's only arm, or either side); away from the other
+    // part when it rests on the table. Goal poses for a reorientation are made the same way.
+    auto addPlacementPoses = [&](int pl, int positions, int arm_side, PoseKind kind = PoseKind::Placement) {
+      std::uniform_real_distribution<double> ux(0.22, 0.40), uy(0.06, 0.28);
       int added = 0;
       for (int i = 0; i < positions; ++i) {
         for (int attempt = 0; attempt < 20; ++attempt) {
           const int arm = arm_side >= 0 ? arm_side : (P.arms.size() == 1 ? P.arms[0] : -1);
           const double side = arm >= 0 ? (arm == 0 ? 1.0 : -1.0) : (rng() & 1 ? 1.0 : -1.0);
           const Eigen::Vector3d p(ux(rng), side * uy(rng), table_z);
-          if (P.mating && (Eigen::Vector2d(p.x(), p.y()) - P.T_world_other_part.translation().head<2>()).norm() <
-                              D.radius + P.other_radius + 0.03)
+          if (P.other_arm < 0 && (Eigen::Vector2d(p.x(), p.y()) - P.T_world_other_part.translation().head<2>()).norm() <
+                                     D.radius + P.other_radius + 0.03)
             continue;
-          Pose T_world_table = Pose::Identity();
-          T_world_table.translation() = p;
-          T_world_table.linear() = Eigen::AngleAxisd(uyaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
-          // 0.5 mm above the top: the part is set down, not pushed into the table.
-          Pose T = translated(T_world_table * D.placements[static_cast<size_t>(pl)].T_table_part,
-                              Eigen::Vector3d(0, 0, 0.0005));
-          G.poses.push_back({PoseKind::Placement, T, "placement " + std::to_string(++placement_count), pl});
+          const Pose T = tablePose(pl, p, uyaw(rng));
+          if (kind == PoseKind::Goal)
+            G.poses.push_back({kind, T, "reoriented placement " + std::to_string(++goal_count), pl});
+          else
+            G.poses.push_back({kind, T, "placement " + std::to_string(++placement_count), pl});
           ++added;
           break;
         }
@@ -660,8 +704,19 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
     };
     for (int pl : usefulPlacements(D.placements, opt_.max_placements))
       addPlacementPoses(pl, opt_.placement_positions, -1);
-    G.poses.push_back({PoseKind::Goal, P.T_world_goal, "goal", -1});
-    const int goal_pose = static_cast<int>(G.poses.size()) - 1;
+    if (P.goal_placement >= 0) {
+      // At the part's own spot (free once it is lifted) in four yaws, and at sampled positions.
+      Eigen::Vector3d spot = P.T_world_initial * D.model->mass.center_of_mass;
+      spot.z() = table_z;
+      const double yaw = uyaw(rng);
+      for (int k = 0; k < 4; ++k)
+        G.poses.push_back({PoseKind::Goal, tablePose(P.goal_placement, spot, yaw + k * kPi / 2),
+                           "reoriented placement " + std::to_string(++goal_count), P.goal_placement});
+      addPlacementPoses(P.goal_placement, opt_.placement_positions, -1, PoseKind::Goal);
+    } else {
+      G.poses.push_back({PoseKind::Goal, P.T_world_goal, "goal", -1});
+    }
+    auto isGoal = [&](int pose) { return G.poses[static_cast<size_t>(pose)].kind == PoseKind::Goal; };
 
     // ---- Nodes: IK-feasible, collision-free grasps at each pose (the graph's grasps, plus those
     // that link the placements added below).
@@ -838,7 +893,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       std::map<int, int> goal_grasps;  // grasp -> an arm that ends the job with it
       for (const Node& n : G.nodes) {
         if (n.pose == 0) initial_grasps.insert(n.grasp);
-        if (n.pose == goal_pose) goal_grasps.emplace(n.grasp, n.arm);
+        if (isGoal(n.pose)) goal_grasps.emplace(n.grasp, n.arm);
       }
       const int np = static_cast<int>(D.placements.size());
       std::vector<std::vector<int>> U(static_cast<size_t>(np));
@@ -919,7 +974,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       std::vector<std::pair<int, int>> givers, takers;  // (grasp, arm)
       for (const Node& n : G.nodes) {
         if (n.pose == 0) givers.push_back({n.grasp, n.arm});
-        if (n.pose == goal_pose) takers.push_back({n.grasp, n.arm});
+        if (isGoal(n.pose)) takers.push_back({n.grasp, n.arm});
       }
       std::uniform_real_distribution<double> u(-1.0, 1.0);
       const double sin_tol = std::sin(opt_.perpendicular_tolerance_rad);
@@ -944,7 +999,10 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         // Each hand's fingers reach back from its TCP against its approach: the fingertips must not
         // pass each other, or the fingers collide.
         const Eigen::Vector3d pij = Tj.translation() - Ti.translation();
-        if (pij.dot(ui) < 0.002 || -pij.dot(uj) < 0.002) continue;
+        // A reorientation hands a small block over between opposite faces: the two hands' pads
+        // must not overlap along the shared approach axis at all.
+        const double apart = P.goal_placement >= 0 ? 2.0 * impl_.gripper.pad().z_max + 0.002 : 0.002;
+        if (pij.dot(ui) < apart || -pij.dot(uj) < apart) continue;
         const Eigen::Vector3d c(0.36 + 0.04 * u(rng), 0.05 * u(rng), 1.30 + 0.05 * u(rng));
         Eigen::Vector3d ai = c - impl_.kinematics[static_cast<size_t>(giver)].T_world_base().translation();
         Eigen::Vector3d aj = c - impl_.kinematics[static_cast<size_t>(taker)].T_world_base().translation();
@@ -989,11 +1047,19 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       out.failure_reason = s.str();
       return out;  // the initial pose does not change with resampling
     }
-    if (G.nodes_at_pose[static_cast<size_t>(goal_pose)].empty()) {
+    bool goal_reachable = false;
+    for (int pi = 0; pi < static_cast<int>(G.poses.size()); ++pi)
+      goal_reachable = goal_reachable || (isGoal(pi) && !G.nodes_at_pose[static_cast<size_t>(pi)].empty());
+    if (!goal_reachable) {
       std::ostringstream s;
-      s << "no IK-feasible collision-free grasp of " << part << " at its goal pose (of " << goal_counts[0]
-        << " arm-grasp pairs, " << goal_counts[1] << " unreachable, " << goal_counts[2]
-        << " in collision or blocked on the way to insertion)";
+      s << "no IK-feasible collision-free grasp of " << part;
+      if (P.goal_placement >= 0)
+        s << " resting in its stable placement " << P.goal_placement << " (of " << goal_counts[0]
+          << " arm-grasp pairs clear of the table, " << goal_counts[1] << " unreachable, " << goal_counts[2]
+          << " in collision)";
+      else
+        s << " at its goal pose (of " << goal_counts[0] << " arm-grasp pairs, " << goal_counts[1] << " unreachable, "
+          << goal_counts[2] << " in collision or blocked on the way to insertion)";
       out.failure_reason = s.str();
       return out;
     }
@@ -1128,7 +1194,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         if (d > dist[static_cast<size_t>(s)]) continue;
         const int u = s / 2, flag = s % 2;
         const Node& nu = G.nodes[static_cast<size_t>(u)];
-        if (nu.pose == goal_pose) {
+        if (isGoal(nu.pose)) {
           if ((!need_perp || flag) && (goal_arm_ok_mask & (1 << nu.arm))) {
             found = s;
             break;
@@ -1195,6 +1261,25 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         steps.push_back(gripperStep(arm, true, gb.jaw_width, part, stage, "close on " + label));
         return true;
       };
+      // Let go of the part resting at pp, back off along the hand, and (to_rest) return to rest;
+      // where the arm ends.
+      auto letGo = [&](int arm, const Joint6& q_at, const Grasp& g, const PartPose& pp, bool to_rest,
+                       std::uint64_t motion_key) -> std::optional<Joint6> {
+        partFree(pp.T_world_part);
+        steps.push_back(gripperStep(arm, false, g.approach_width, part, stage, "release " + part));
+        setArm(arm, q_at);
+        setJaw(arm, g.approach_width);
+        if (!linear(arm, q_at, backedOff(pp.T_world_part * g.T_part_tcp, opt_.approach_distance_m), path, why))
+          return std::nullopt;
+        steps.push_back(linearStep(arm, path, part, stage, "retreat from " + part));
+        const Joint6 q_off = path.back();
+        if (!to_rest) return q_off;
+        const Joint6& q_rest = P.rest[static_cast<size_t>(arm)];
+        if (!motion(arm, q_off, q_rest, motion_key, path, why)) return std::nullopt;
+        steps.push_back(jointStep(arm, path, part, stage, "back to rest"));
+        setArm(arm, q_rest);
+        return q_rest;
+      };
       if (kind == EdgeKind::Start) {
         partFree(pb.T_world_part);
         return pickUp(b.arm, P.rest[static_cast<size_t>(b.arm)], part + " at its " + pb.name + " pose");
@@ -1226,26 +1311,17 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
           world_.resetCollisionRule(part, "table");
           if (!ok) return false;
           steps.push_back(linearStep(a.arm, path, part, stage, "set " + part + " down"));
+          // A goal on the table (reorientation): the part stays there, the hand goes back to rest.
+          if (isGoal(b.pose) && !letGo(b.arm, Joint6(path.back()), gb, pb, true, key ^ 5)) return false;
         }
         return true;
       }
       if (kind == EdgeKind::Transit) {
         // Let go, back off, and take the new grasp (with the other hand if it is another arm).
-        partFree(pa.T_world_part);
-        steps.push_back(gripperStep(a.arm, false, ga.approach_width, part, stage, "release " + part));
-        setArm(a.arm, a.q_grasp);
-        setJaw(a.arm, ga.approach_width);
-        if (!linear(a.arm, a.q_grasp, backedOff(pa.T_world_part * ga.T_part_tcp, opt_.approach_distance_m), path, why))
-          return false;
-        steps.push_back(linearStep(a.arm, path, part, stage, "retreat from " + part));
-        Joint6 q_from = path.back();
-        if (a.arm != b.arm) {
-          if (!motion(a.arm, q_from, P.rest[static_cast<size_t>(a.arm)], key ^ 3, path, why)) return false;
-          steps.push_back(jointStep(a.arm, path, part, stage, "back to rest"));
-          setArm(a.arm, P.rest[static_cast<size_t>(a.arm)]);
-          q_from = P.rest[static_cast<size_t>(b.arm)];
-        }
-        return pickUp(b.arm, q_from, part + " at its " + pb.name + " pose");
+        const std::optional<Joint6> q_off = letGo(a.arm, a.q_grasp, ga, pa, a.arm != b.arm, key ^ 3);
+        if (!q_off) return false;
+        return pickUp(b.arm, a.arm != b.arm ? P.rest[static_cast<size_t>(b.arm)] : *q_off,
+                      part + " at its " + pb.name + " pose");
       }
       // Handover: the receiving hand comes in, closes, the giving hand opens and leaves.
       setArm(a.arm, a.q_grasp);
@@ -1287,6 +1363,8 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       int handovers = 0, placements = 0;
       double best_angle = -1.0;
       const std::string prefix = P.mating ? "mating: " : "assembly: ";
+      std::string plain_stage;
+      int reorient_stage = 0;
       for (size_t i = 0; i < sp.nodes.size() && ok; ++i) {
         const int to = sp.nodes[i];
         const int from = i == 0 ? -1 : sp.nodes[i - 1];
@@ -1303,7 +1381,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
         if (kind == EdgeKind::Start) {
           stage = prefix + (P.mating ? "pick-up" : "grasp");
         } else if (kind == EdgeKind::Transfer) {
-          if (nb.pose == goal_pose) {
+          if (isGoal(nb.pose)) {
             stage = prefix + "goal";
           } else {
             stage = prefix + "regrasp " + std::to_string(regrasp_index + 1);
@@ -1316,6 +1394,12 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
           } else {
             ++placements;
           }
+        }
+        if (P.goal_placement >= 0) {
+          // A reorientation numbers its stages instead: "assembly: reorient 1", 2, ...
+          if (stage != plain_stage) ++reorient_stage;
+          plain_stage = stage;
+          stage = prefix + "reorient " + std::to_string(reorient_stage);
         }
         if (kind == EdgeKind::Start || kind == EdgeKind::Transit || kind == EdgeKind::Handover) {
           GraspUse use;
@@ -1360,6 +1444,7 @@ PartPlanOutcome JobPlanner::solvePart(const PartProblem& P) {
       out.steps = std::move(steps);
       out.grasps = std::move(uses);
       out.goal = G.nodes[static_cast<size_t>(sp.nodes.back())];
+      out.T_world_goal_reached = G.poses[static_cast<size_t>(out.goal.pose)].T_world_part;
       out.handovers = handovers;
       out.placements = placements;
       out.best_handover_angle = best_angle;
@@ -1391,164 +1476,287 @@ AssemblyPlanResult AssemblyPlanner::plan(const AssemblyPlanRequest& request,
   std::array<Joint6, kArmCount> start{request.q_left_start.value_or(I.home[0]),
                                       request.q_right_start.value_or(I.home[1])};
 
-  // The arm whose side of the table the assembly part lies on carries it (it has to reach it).
-  std::vector<int> order;
-  if (options.mating_arm.empty()) {
-    const bool assembly_on_left = request.T_world_assembly_initial.translation().y() > 0.0;
-    order = assembly_on_left ? std::vector<int>{1, 0} : std::vector<int>{0, 1};
-  } else {
-    order = {options.mating_arm == "left" ? 0 : 1};
-  }
   using Perp = AssemblyPlannerOptions::Perpendicular;
   struct Attempt {
     int mating_arm, turn;
     bool perpendicular;
   };
-  std::vector<Attempt> attempts;
-  for (bool perp : {true, false}) {
-    if (perp && options.perpendicular_handover == Perp::Off) continue;
-    if (!perp && options.perpendicular_handover == Perp::Required) continue;
-    for (int turn = 0; turn < (request.T_world_assembly_goal ? 1 : 4); ++turn)
-      for (int arm : order) attempts.push_back({arm, turn, perp});
-  }
-  std::string failures;
   PlanningStats stats;
   std::uint64_t attempt_index = 0;
-  std::array<bool, kArmCount> assembly_blocked{false, false};  // the assembly part is out of this arm's reach
-  for (const auto& [mating_arm, turn, perpendicular] : attempts) {
-    const std::uint64_t salt = attempt_index++;
-    const Pose T_goal = request.T_world_assembly_goal.value_or(defaultAssemblyGoal(kArmNames[mating_arm], turn));
-    const Pose T_pre = T_goal * I.assembly.preAssemblyPose();
-    const Pose T_staging =
-        T_goal * I.assembly.preAssemblyPose(I.assembly.pre_assembly_offset + options.staging_offset_m);
-    const Pose T_assembled = T_goal * I.assembly.T_assembly_mating;
-    const std::string attempt = "with the " + std::string(kArmNames[mating_arm]) + " arm holding the mating part" +
-                                (request.T_world_assembly_goal ? "" : " and goal turn " + std::to_string(turn)) +
-                                (perpendicular ? "" : " without a perpendicular handover");
-    if (options.cancel != nullptr && options.cancel->load()) break;
-    JobPlanner jp(I, options, deadline, stats);
-    const int assembly_arm = 1 - mating_arm;
-    // Mating part: both arms, handover, ends with mating_arm at the staging pose.
-    PartProblem M;
-    M.mating = true;
-    M.part_name = I.assembly.mating.name;
-    PartData mating = I.mating;
-    mating.graph_grasps =
-        graphGrasps(mating.grasps, mating.placements,
-                    graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_mating_initial,
-                                       mating.grasps, I.gripper, 0.002),
-                    jp.reachingGrasps(mating, T_staging, mating_arm), options.graph_grasps, options.max_placements);
-    mating.graph_grasps = withAxial(std::move(mating.graph_grasps), mating.axial_grasps);
-    M.data = &mating;
-    M.arms = {0, 1};
-    M.goal_arms = {mating_arm};
-    M.handover = true;
-    M.require_perpendicular = perpendicular;
-    M.salt = salt;
-    M.rest = start;
-    M.T_world_initial = request.T_world_mating_initial;
-    M.T_world_goal = T_staging;
-    M.T_world_preassembly = T_pre;
-    M.T_world_assembled = T_assembled;
-    M.T_world_other_part = request.T_world_assembly_initial;
-    M.other_radius = I.assembly_part.radius;
-    if (assembly_blocked[static_cast<size_t>(assembly_arm)]) continue;  // reason given once already
-    PartPlanOutcome mo = jp.solvePart(M);
-    if (!mo.success) {
-      result.stats = stats;
-      if (mo.initial_blocked) {
-        // Both arms were tried at a pose no attempt changes: stop here with that reason.
-        failures = mo.failure_reason;
+  auto cancelled = [&] { return options.cancel != nullptr && options.cancel->load(); };
+  auto goalFor = [&](int mating_arm, int turn) {
+    return request.T_world_assembly_goal.value_or(defaultAssemblyGoal(kArmNames[mating_arm], turn));
+  };
+  enum class Outcome { Planned, AssemblyPartFailed, Failed };
+  // The job from the assembly part at T_world_assembly, both hands free at their start: every arm
+  // assignment, goal turn and handover constraint in turn until one plans (result.plan, all but
+  // its stages) or the budget is spent (`failures` says why). AssemblyPartFailed: some attempt
+  // found no way for the assembly part, which a reorientation may give it.
+  auto planFrom = [&](const Pose& T_world_assembly, std::string& failures) -> Outcome {
+    // The arm whose side of the table the assembly part lies on carries it (it has to reach it).
+    std::vector<int> order;
+    if (options.mating_arm.empty()) {
+      const bool assembly_on_left = T_world_assembly.translation().y() > 0.0;
+      order = assembly_on_left ? std::vector<int>{1, 0} : std::vector<int>{0, 1};
+    } else {
+      order = {options.mating_arm == "left" ? 0 : 1};
+    }
+    std::vector<Attempt> attempts;
+    for (bool perp : {true, false}) {
+      if (perp && options.perpendicular_handover == Perp::Off) continue;
+      if (!perp && options.perpendicular_handover == Perp::Required) continue;
+      for (int turn = 0; turn < (request.T_world_assembly_goal ? 1 : 4); ++turn)
+        for (int arm : order) attempts.push_back({arm, turn, perp});
+    }
+    std::array<bool, kArmCount> assembly_blocked{false, false};  // the assembly part is out of this arm's reach
+    bool assembly_failed = false;
+    for (const auto& [mating_arm, turn, perpendicular] : attempts) {
+      const std::uint64_t salt = attempt_index++;
+      const Pose T_goal = goalFor(mating_arm, turn);
+      const Pose T_pre = T_goal * I.assembly.preAssemblyPose();
+      const Pose T_staging =
+          T_goal * I.assembly.preAssemblyPose(I.assembly.pre_assembly_offset + options.staging_offset_m);
+      const Pose T_assembled = T_goal * I.assembly.T_assembly_mating;
+      const std::string attempt = "with the " + std::string(kArmNames[mating_arm]) + " arm holding the mating part" +
+                                  (request.T_world_assembly_goal ? "" : " and goal turn " + std::to_string(turn)) +
+                                  (perpendicular ? "" : " without a perpendicular handover");
+      if (cancelled()) break;
+      JobPlanner jp(I, options, deadline, stats);
+      const int assembly_arm = 1 - mating_arm;
+      // Mating part: both arms, handover, ends with mating_arm at the staging pose.
+      PartProblem M;
+      M.mating = true;
+      M.part_name = I.assembly.mating.name;
+      PartData mating = I.mating;
+      mating.graph_grasps =
+          graphGrasps(mating.grasps, mating.placements,
+                      graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_mating_initial,
+                                         mating.grasps, I.gripper, 0.002),
+                      jp.reachingGrasps(mating, T_staging, mating_arm), options.graph_grasps, options.max_placements);
+      mating.graph_grasps = withAxial(std::move(mating.graph_grasps), mating.axial_grasps);
+      M.data = &mating;
+      M.arms = {0, 1};
+      M.goal_arms = {mating_arm};
+      M.handover = true;
+      M.require_perpendicular = perpendicular;
+      M.salt = salt;
+      M.rest = start;
+      M.T_world_initial = request.T_world_mating_initial;
+      M.T_world_goal = T_staging;
+      M.T_world_preassembly = T_pre;
+      M.T_world_assembled = T_assembled;
+      M.T_world_other_part = T_world_assembly;
+      M.other_radius = I.assembly_part.radius;
+      if (assembly_blocked[static_cast<size_t>(assembly_arm)]) continue;  // reason given once already
+      PartPlanOutcome mo = jp.solvePart(M);
+      if (!mo.success) {
+        if (mo.initial_blocked) {
+          // Both arms were tried at a pose no attempt changes: stop here with that reason.
+          failures = mo.failure_reason;
+          return Outcome::Failed;
+        }
+        failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + mo.failure_reason;
+        if (!jp.timeLeft()) break;
+        continue;
+      }
+      // Assembly part: the other arm alone, pick-and-place regrasp, the mating arm waiting at staging.
+      PartProblem A;
+      A.mating = false;
+      A.part_name = I.assembly.assembly.name;
+      PartData assembly_data = I.assembly_part;
+      assembly_data.graph_grasps = graphGrasps(assembly_data.grasps, assembly_data.placements,
+                                               graspsClearOfTable(I.cell.table.T_world_top.inverse() * T_world_assembly,
+                                                                  assembly_data.grasps, I.gripper, 0.002),
+                                               jp.reachingGrasps(assembly_data, T_goal, assembly_arm),
+                                               options.graph_grasps, options.max_placements);
+      A.data = &assembly_data;
+      A.arms = {assembly_arm};
+      A.goal_arms = {assembly_arm};
+      A.handover = options.assembly_part_handover;
+      A.require_perpendicular = false;
+      A.salt = salt;
+      A.rest = start;
+      A.T_world_initial = T_world_assembly;
+      A.T_world_goal = T_goal;
+      A.other_arm = mating_arm;
+      A.other_grasp = mo.goal.grasp;
+      A.other_goal = &mo.goal;
+      PartPlanOutcome ao = jp.solvePart(A);
+      if (!ao.success) {
+        assembly_failed = true;
+        if (ao.initial_blocked) {
+          assembly_blocked[static_cast<size_t>(assembly_arm)] = true;
+          if (assembly_blocked[0] && assembly_blocked[1]) {
+            // Out of both hands' reach where it lies: a reorientation cannot start either.
+            failures = ao.failure_reason + " (with either arm)";
+            return Outcome::Failed;
+          }
+        }
+        failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + ao.failure_reason;
+        if (!jp.timeLeft()) break;
+        continue;
+      }
+      Plan& plan = result.plan;
+      plan.assembly = I.assembly.name;
+      plan.mating_part = I.assembly.mating.name;
+      plan.assembly_part = I.assembly.assembly.name;
+      plan.mating_arm = kArmNames[mating_arm];
+      plan.assembly_arm = kArmNames[assembly_arm];
+      plan.T_world_assembly_goal = T_goal;
+      plan.T_world_mating_preassembly = T_pre;
+      plan.insertion_direction_world = (T_goal.linear() * I.assembly.insertion_direction).normalized();
+      plan.approach_distance_m = I.assembly.pre_assembly_offset - I.assembly.insertion_depth;
+      plan.insertion_depth_m = I.assembly.insertion_depth;
+      plan.depth_tolerance_m =
+          I.assembly.mating.success_tolerance.axial > 0.0 ? I.assembly.mating.success_tolerance.axial : 0.0005;
+      plan.steps = std::move(mo.steps);
+      for (auto& s : ao.steps) plan.steps.push_back(std::move(s));
+      // The mating arm descends to pre-assembly beside the assembly hand.
+      plan.steps.push_back(jp.linearStep(mating_arm, mo.goal.descent, plan.mating_part, "mating: descend",
+                                         "down to the pre-assembly pose"));
+      PlanStep ins;
+      ins.kind = StepKind::Insertion;
+      ins.arm = plan.mating_arm;
+      ins.part = plan.mating_part;
+      ins.stage = "insertion";
+      ins.label = "compliant insertion";
+      plan.steps.push_back(ins);
+      plan.grasps = std::move(mo.grasps);
+      for (auto& g : ao.grasps) plan.grasps.push_back(std::move(g));
+      plan.handovers = mo.handovers + ao.handovers;
+      plan.placements = mo.placements + ao.placements;
+      plan.best_handover_angle_rad = mo.best_handover_angle;
+      plan.perpendicular_handover = mo.best_handover_angle >= kPi / 2 - options.perpendicular_tolerance_rad - 1e-9;
+      if (!perpendicular && options.perpendicular_handover == Perp::Preferred)
+        plan.warnings.push_back("no grasp sequence with a perpendicular handover of " + plan.mating_part +
+                                " was found (" + failures + "); planned without that constraint");
+      return Outcome::Planned;
+    }
+    return assembly_failed ? Outcome::AssemblyPartFailed : Outcome::Failed;
+  };
+
+  std::string failures;
+  const Outcome outcome = planFrom(request.T_world_assembly_initial, failures);
+  result.success = outcome == Outcome::Planned;
+  if (outcome == Outcome::AssemblyPartFailed && !cancelled() && Clock::now() < deadline) {
+    // Reorientation (see the header): both hands free, the part handed over in the air (or
+    // regrasped on the table) and left resting on another face, then the job again from there.
+    const PartData& D = I.assembly_part;
+    const std::string& part = I.assembly.assembly.name;
+    JobPlanner jr(I, options, deadline, stats);
+    // The grasps with which the assembly arm reaches the goal, per arm assignment and goal turn.
+    std::vector<std::vector<int>> reaching;
+    for (int mating_arm = 0; mating_arm < kArmCount; ++mating_arm) {
+      if (!options.mating_arm.empty() && options.mating_arm != kArmNames[mating_arm]) continue;
+      for (int turn = 0; turn < (request.T_world_assembly_goal ? 1 : 4); ++turn)
+        reaching.push_back(jr.reachingGrasps(D, goalFor(mating_arm, turn), 1 - mating_arm));
+    }
+    // Candidates: the stable placements on another face, those with the most table-clear grasps
+    // that also reach the goal first (none: the move would not help).
+    const Eigen::Vector3d up = I.cell.table.T_world_top.linear().col(2);
+    const Eigen::Vector3d up_initial = request.T_world_assembly_initial.linear().transpose() * up;
+    std::vector<std::pair<size_t, int>> candidates;  // (overlap, placement)
+    for (int pl = 0; pl < static_cast<int>(D.placements.size()); ++pl) {
+      const StablePlacement& sp = D.placements[static_cast<size_t>(pl)];
+      if ((sp.T_table_part.linear().transpose() * Eigen::Vector3d::UnitZ()).dot(up_initial) > std::cos(0.2))
+        continue;  // the face it lies on already
+      std::vector<int> usable = sp.usable_grasps;
+      std::sort(usable.begin(), usable.end());
+      size_t overlap = 0;
+      for (const std::vector<int>& r : reaching) {
+        std::vector<int> common;
+        std::set_intersection(usable.begin(), usable.end(), r.begin(), r.end(), std::back_inserter(common));
+        overlap = std::max(overlap, common.size());
+      }
+      if (overlap > 0) candidates.push_back({overlap, pl});
+    }
+    std::stable_sort(candidates.begin(), candidates.end(),
+                     [](const auto& a, const auto& b) { return a.first > b.first; });
+    std::string reasons;
+    auto reason = [&](const std::string& why) {
+      if (!reasons.empty()) reasons += "; ";
+      reasons += why;
+    };
+    const std::vector<int> clear_initial = graspsClearOfTable(
+        I.cell.table.T_world_top.inverse() * request.T_world_assembly_initial, D.grasps, I.gripper, 0.002);
+    std::uint64_t k = 0;
+    for (const auto& [overlap, pl] : candidates) {
+      if (cancelled() || !jr.timeLeft()) {
+        reason("time budget spent");
         break;
       }
-      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + mo.failure_reason;
-      if (!jp.timeLeft()) break;
-      continue;
-    }
-    // Assembly part: the other arm alone, pick-and-place regrasp, the mating arm waiting at staging.
-    PartProblem A;
-    A.mating = false;
-    A.part_name = I.assembly.assembly.name;
-    PartData assembly_data = I.assembly_part;
-    assembly_data.graph_grasps = graphGrasps(
-        assembly_data.grasps, assembly_data.placements,
-        graspsClearOfTable(I.cell.table.T_world_top.inverse() * request.T_world_assembly_initial, assembly_data.grasps,
-                           I.gripper, 0.002),
-        jp.reachingGrasps(assembly_data, T_goal, assembly_arm), options.graph_grasps, options.max_placements);
-    A.data = &assembly_data;
-    A.arms = {assembly_arm};
-    A.goal_arms = {assembly_arm};
-    A.handover = options.assembly_part_handover;
-    A.require_perpendicular = false;
-    A.salt = salt;
-    A.rest = start;
-    A.T_world_initial = request.T_world_assembly_initial;
-    A.T_world_goal = T_goal;
-    A.other_arm = mating_arm;
-    A.other_grasp = mo.goal.grasp;
-    A.other_goal = &mo.goal;
-    PartPlanOutcome ao = jp.solvePart(A);
-    if (!ao.success) {
-      if (ao.initial_blocked) {
-        assembly_blocked[static_cast<size_t>(assembly_arm)] = true;
-        if (assembly_blocked[0] && assembly_blocked[1]) {
-          failures = ao.failure_reason + " (with either arm)";
-          result.stats = stats;
-          break;
-        }
+      // Every grasp usable at either end (few on a small block: the handover needs the shallowest,
+      // which a diverse subset drops), and their shallow variants (this problem's only).
+      PartData data = D;
+      std::vector<int> ends = data.placements[static_cast<size_t>(pl)].usable_grasps;
+      data.graph_grasps =
+          graphGrasps(data.grasps, data.placements, clear_initial, ends, options.graph_grasps, options.max_placements);
+      ends.insert(ends.end(), clear_initial.begin(), clear_initial.end());
+      for (const Grasp& g : shallowGrasps(I.assembly.assembly, I.gripper, D.grasps, ends)) {
+        data.grasps.push_back(g);
+        ends.push_back(static_cast<int>(data.grasps.size()) - 1);
       }
-      failures += std::string(failures.empty() ? "" : "; ") + attempt + ": " + ao.failure_reason;
-      result.stats = stats;
-      if (!jp.timeLeft()) break;
-      continue;
+      data.graph_grasps = withAxial(std::move(data.graph_grasps), ends);
+      PartProblem R;
+      R.mating = false;
+      R.part_name = part;
+      R.data = &data;
+      R.arms = R.goal_arms = {0, 1};
+      R.handover = true;  // the other hand takes it in the air from a side the table blocked
+      R.rest = start;
+      R.T_world_initial = request.T_world_assembly_initial;
+      R.T_world_other_part = request.T_world_mating_initial;
+      R.other_radius = I.mating.radius;
+      R.goal_placement = pl;
+      R.salt = (std::uint64_t{1} << 32) + k++;  // apart from the attempts' salts
+      PartPlanOutcome ro = jr.solvePart(R);
+      std::string into = "into stable placement ";
+      into += std::to_string(pl);
+      if (!ro.success) {
+        reason(into + ": " + ro.failure_reason);
+        if (ro.initial_blocked) break;  // no hand takes it where it lies: no placement helps
+        continue;
+      }
+      std::string after;
+      if (planFrom(ro.T_world_goal_reached, after) == Outcome::Planned) {
+        Plan& plan = result.plan;
+        for (auto& s : plan.steps) ro.steps.push_back(std::move(s));
+        plan.steps = std::move(ro.steps);
+        for (auto& g : plan.grasps) ro.grasps.push_back(std::move(g));
+        plan.grasps = std::move(ro.grasps);
+        plan.handovers += ro.handovers;
+        plan.placements += ro.placements + 1;  // set down in its new placement and picked up again
+        result.success = true;
+        break;
+      }
+      // The first attempt's reason stands for the rest (they are many and alike).
+      const size_t cut = after.find("; ");
+      into += ", then ";
+      into += after.substr(0, cut);
+      if (cut != std::string::npos) into += " (and other attempts)";
+      reason(into);
     }
+    if (!result.success) {
+      failures += "; even after reorienting ";
+      failures += part;
+      failures += ": ";
+      failures += reasons.empty() ? "no stable placement on another face has a table-clear grasp that reaches the goal"
+                                  : reasons;
+    }
+  }
+  if (result.success) {
     Plan& plan = result.plan;
-    plan.assembly = I.assembly.name;
-    plan.mating_part = I.assembly.mating.name;
-    plan.assembly_part = I.assembly.assembly.name;
-    plan.mating_arm = kArmNames[mating_arm];
-    plan.assembly_arm = kArmNames[assembly_arm];
-    plan.T_world_assembly_goal = T_goal;
-    plan.T_world_mating_preassembly = T_pre;
-    plan.insertion_direction_world = (T_goal.linear() * I.assembly.insertion_direction).normalized();
-    plan.approach_distance_m = I.assembly.pre_assembly_offset - I.assembly.insertion_depth;
-    plan.insertion_depth_m = I.assembly.insertion_depth;
-    plan.depth_tolerance_m =
-        I.assembly.mating.success_tolerance.axial > 0.0 ? I.assembly.mating.success_tolerance.axial : 0.0005;
-    plan.steps = std::move(mo.steps);
-    for (auto& s : ao.steps) plan.steps.push_back(std::move(s));
-    // The mating arm descends to pre-assembly beside the assembly hand.
-    plan.steps.push_back(jp.linearStep(mating_arm, mo.goal.descent, plan.mating_part, "mating: descend",
-                                       "down to the pre-assembly pose"));
-    PlanStep ins;
-    ins.kind = StepKind::Insertion;
-    ins.arm = plan.mating_arm;
-    ins.part = plan.mating_part;
-    ins.stage = "insertion";
-    ins.label = "compliant insertion";
-    plan.steps.push_back(ins);
-    plan.grasps = std::move(mo.grasps);
-    for (auto& g : ao.grasps) plan.grasps.push_back(std::move(g));
-    plan.handovers = mo.handovers + ao.handovers;
-    plan.placements = mo.placements + ao.placements;
-    plan.best_handover_angle_rad = mo.best_handover_angle;
-    plan.perpendicular_handover = mo.best_handover_angle >= kPi / 2 - options.perpendicular_tolerance_rad - 1e-9;
-    if (!perpendicular && options.perpendicular_handover == Perp::Preferred)
-      plan.warnings.push_back("no grasp sequence with a perpendicular handover of " + plan.mating_part +
-                              " was found (" + failures + "); planned without that constraint");
     for (const PlanStep& s : plan.steps) {
       if (plan.stages.empty() || plan.stages.back().name != s.stage) plan.stages.push_back({s.stage, 0.0, 0});
       plan.stages.back().estimated_time_s += s.duration_s;
       ++plan.stages.back().steps;
     }
-    result.success = true;
-    result.stats = stats;
-    break;
-  }
-  if (!result.success)
-    result.failure_reason = options.cancel != nullptr && options.cancel->load() ? "planning cancelled"
+  } else {
+    result.failure_reason = cancelled()        ? "planning cancelled"
                             : failures.empty() ? "time budget spent before planning started"
                                                : failures;
+  }
+  result.stats = stats;
   result.stats.grasp_analysis_time_s = I.grasp_analysis_s;
   result.stats.total_time_s = secondsSince(t0);
   return result;

@@ -155,6 +155,28 @@ ReplayReport replay(const Plan& plan, const AssemblyPlanRequest& req, const core
     return true;
   };
 
+  // Joint motions keep the planner's clearance on every configuration (certified continuously):
+  // 3 mm, or a quarter of what the motion's ends have where that is less (motion.hpp), with 10%
+  // for the replay world's rebuilt poses. Table seed 7003's manifold transit passed 0.49 mm from a
+  // part and ended in a protective stop (issue 19).
+  auto keepsClearance = [&](size_t i, const PlanStep& s) {
+    std::vector<Joint6> path;
+    for (const TrajectorySegment& seg : s.trajectory.segments()) path.push_back(seg.q_from);
+    path.push_back(s.trajectory.end());
+    double ends = 1.0;
+    for (const Joint6& qq : {path.front(), path.back()}) {
+      world.setArmJoints(s.arm, qq);
+      const DistanceResult d = world.armClearance(s.arm, 1.0);
+      if (d.found) ends = std::min(ends, d.distance);
+    }
+    const double required = 0.9 * std::min(0.003, 0.25 * ends);
+    if (required < 1e-4) return true;  // ends in contact: the planner keeps no clearance there
+    const ClearanceCertificate cert = certifyClearance(world, s.arm, path, required);
+    if (!cert.certified)
+      problem(i, s, "keeps less than " + std::to_string(required * 1e3) + " mm clearance: " + cert.failure_reason);
+    return cert.certified;
+  };
+
   for (size_t i = 0; i < plan.steps.size(); ++i) {
     const PlanStep& s = plan.steps[i];
     if (s.arm != "left" && s.arm != "right") {
@@ -226,6 +248,7 @@ ReplayReport replay(const Plan& plan, const AssemblyPlanRequest& req, const core
               }
             }
           }
+          if (ok) ok = keepsClearance(i, s);
           const double T = s.trajectory.duration();
           for (double t = 0.0; ok && t <= T + 1e-12; t += 0.01) {
             ok = checkState(i, s, s.trajectory.position(t), t);
@@ -412,6 +435,103 @@ TEST(AssemblyPlanner, ReplayCatchesBrokenPlans) {
     s.trajectory = timeParameterize({s.startQ(), bad, s.endQ()}, l);
     EXPECT_NE(joined(replay(p, req).problems).find("collision"), std::string::npos);
   }
+  {  // Planned without motion clearance, table seed 7003's transit grazes the part it is about to
+     // grasp (0.5 mm; executed, a protective stop): the replay must reject it.
+    const AssemblyPlanRequest graze_req = requestFor(7003);
+    AssemblyPlannerOptions graze = opt;
+    graze.seed = 7003;
+    graze.rrt.clearance_m = 0.0;
+    const AssemblyPlanResult g = planner().plan(graze_req, graze);
+    ASSERT_TRUE(g.success) << g.failure_reason;
+    EXPECT_NE(joined(replay(g.plan, graze_req).problems).find("clearance"), std::string::npos);
+    graze.rrt.clearance_m = 0.006;
+    const AssemblyPlanResult kept = planner().plan(graze_req, graze);
+    ASSERT_TRUE(kept.success) << kept.failure_reason;
+    EXPECT_EQ(joined(replay(kept.plan, graze_req).problems), "");
+  }
+}
+
+// A small block whose table pose has no grasp that reaches the goal (the RJ45 jack of table seed
+// 7003 lies with its opening up: every grasp clear of the table holds it by the opening). The plan
+// reorients it first, both hands free: picked, handed over in the air or set down and regrasped,
+// and left resting on another face.
+// The reorientation is tried only after every ordinary attempt has failed, so a plan that has it
+// is one that failed without it.
+TEST(AssemblyPlanner, ReorientsSmallAssemblyPartWhoseTablePoseCannotReachTheGoal) {
+  const AssemblyPlanner& P = plannerFor("rj45");
+  const core::AssemblyModel& A = P.assembly();
+  const AssemblyPlanRequest req = requestFor(P, 7003);
+  AssemblyPlannerOptions opt;
+  opt.seed = 7003;
+  const AssemblyPlanResult r = P.plan(req, opt);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+  const Plan& plan = r.plan;
+  ASSERT_FALSE(plan.stages.empty());
+  EXPECT_EQ(plan.stages.front().name, "assembly: reorient 1");
+
+  // Bookkeeping: the stages cover the steps in order; the reorientation comes first, and the
+  // assembly part changes hands only there.
+  size_t step = 0, reorient_steps = 0;
+  for (const StageSummary& st : plan.stages) {
+    double t = 0.0;
+    for (int k = 0; k < st.steps; ++k, ++step) {
+      ASSERT_LT(step, plan.steps.size());
+      EXPECT_EQ(plan.steps[step].stage, st.name);
+      t += plan.steps[step].duration_s;
+    }
+    EXPECT_NEAR(st.estimated_time_s, t, 1e-9) << st.name;
+    if (st.name.rfind("assembly: reorient ", 0) == 0) {
+      EXPECT_EQ(step, reorient_steps + static_cast<size_t>(st.steps)) << "reorientation stages come first";
+      reorient_steps += static_cast<size_t>(st.steps);
+    }
+  }
+  EXPECT_EQ(step, plan.steps.size());
+  ASSERT_GT(reorient_steps, 0u);
+  int assembly_handovers = 0;
+  std::map<std::string, std::string> holding;  // arm -> part
+  for (size_t i = 0; i < plan.steps.size(); ++i) {
+    const PlanStep& s = plan.steps[i];
+    if (s.kind == StepKind::GripperClose) {
+      for (const auto& [arm, part] : holding)
+        if (arm != s.arm && part == s.part && part == A.assembly.name) {
+          ++assembly_handovers;
+          EXPECT_LT(i, reorient_steps) << "the assembly part changes hands only while it is reoriented";
+        }
+      holding[s.arm] = s.part;
+    } else if (s.kind == StepKind::GripperOpen) {
+      holding.erase(s.arm);
+    }
+  }
+  EXPECT_GE(plan.handovers, assembly_handovers + 1);  // and the mating part's
+  EXPECT_GE(plan.placements, 1);                      // at least the set-down in the new placement
+  // Both hands are back at their start, empty, when the mating part is picked.
+  std::map<std::string, Joint6> q_end;
+  for (size_t i = 0; i < reorient_steps; ++i)
+    if (plan.steps[i].moves()) q_end[plan.steps[i].arm] = plan.steps[i].endQ();
+  for (const auto& [arm, q] : q_end) EXPECT_LT((q - cell().arm(arm).home_q).cwiseAbs().maxCoeff(), 1e-6) << arm;
+  EXPECT_EQ(plan.steps[reorient_steps - 1].kind, StepKind::JointMotion);
+
+  // Every motion collision-free and within limits, replayed in a fresh world; each grasp where
+  // the part is; the mating part at pre-assembly and the assembly part in its hand at the end.
+  const ReplayReport rep = replay(plan, req, A);
+  EXPECT_TRUE(rep.problems.empty()) << joined(rep.problems);
+  EXPECT_LT(poseError(rep.final_mating_part, plan.T_world_mating_preassembly), 1e-6);
+  EXPECT_EQ(plan.steps.back().kind, StepKind::Insertion);
+}
+
+// Without floating poses no hand can take the tube socket from the other (and one hand cannot turn
+// it over on the table): the reorientation is tried and the reason says that it failed too.
+TEST(AssemblyPlanner, FailedReorientationIsReported) {
+  const AssemblyPlanner& P = plannerFor("vacuum_tube");
+  AssemblyPlannerOptions opt;
+  opt.seed = 7001;
+  opt.handover_poses = 0;
+  const AssemblyPlanResult r = P.plan(requestFor(P, 7001), opt);
+  ASSERT_FALSE(r.success);
+  EXPECT_NE(r.failure_reason.find("; even after reorienting vacuum_tube_assembly: into stable placement "),
+            std::string::npos)
+      << r.failure_reason;
+  EXPECT_TRUE(r.plan.steps.empty());
 }
 
 TEST(AssemblyPlanner, SameSeedGivesIdenticalPlan) {

@@ -1,109 +1,193 @@
-// twinsert-plan --assembly NAME [--seed S] [--trials N] [--json OUT] [--no-perpendicular]
-//               [--time-budget S] [--execute]
-// Plans the assembly job from seeded random stable table poses of both parts and prints a summary
-// per seed (and the plan as JSON with --json, for the first seed). With --execute each plan runs on
-// the twin (parts dropped at those poses, plan from their true poses, then compliant insertion).
+// twinsert-plan [--assembly NAME] [--trials N] [--seed S] [--execute] [--strategy paper|guided]
+//               [--threads T] [--json OUT] [--time-budget S] [--no-perpendicular]
+// The end-to-end benchmark of the whole assembly job (issue 19), on the server's own path: each
+// trial starts an in-process twinsert server on the twin (not paced) and talks to it over TCP as
+// a user does: scene.reset (scenario table, the trial's seed: both parts at seeded random stable
+// poses), then `plan` (planning only) or, with --execute, `assemble` (plan, execute, compliant
+// insertion with assets/compliance/NAME.json) and job.wait until the job ends. Prints one line
+// per trial and the summary (success rate with its Wilson 95% interval, failures by stage, times
+// per stage and phase, peak force, ground-truth errors); --json writes the summary and every
+// trial's record. Exit status: 0 when every trial succeeded, 1 otherwise, 2 for a usage error.
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <string>
+#include <string_view>
+#include <vector>
 
-#include "twinsert/core/cell.hpp"
+#include "twinsert/compliance/parameters.hpp"
 #include "twinsert/core/part_model.hpp"
-#include "twinsert/planning/assembly_planner.hpp"
-#include "twinsert/tools/assembly_run.hpp"
+#include "twinsert/tools/assembly_benchmark.hpp"
 
 using namespace twinsert;
 
+namespace {
+
+constexpr int kMaxTrials = 100000;
+constexpr int kMaxThreads = 64;
+
+int usage(const std::string& why) {
+  std::cerr << "twinsert-plan: " << why << "\n"
+            << "usage: twinsert-plan [--assembly NAME] [--trials N] [--seed S] [--execute] [--strategy paper|guided]\n"
+            << "                     [--threads T] [--json OUT] [--time-budget S] [--no-perpendicular]\n"
+            << "  each trial: scene.reset (table, seed S + k), then plan, or with --execute assemble and job.wait,\n"
+            << "  on an in-process server (twin backend); --assembly (manifold), --trials 1-" << kMaxTrials
+            << " (1), --seed >= 0 (1),\n"
+            << "  --threads 1-" << kMaxThreads << " (1), --strategy needs --execute (default: the server's, paper),\n"
+            << "  --time-budget 0.01-600 s (the plan's options.time_budget_s)\n";
+  return 2;
+}
+
+// The whole of `text` as an integer in [min, max], or nullopt.
+std::optional<std::int64_t> parseInteger(std::string_view text, std::int64_t min, std::int64_t max) {
+  std::int64_t v = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() || v < min || v > max) return std::nullopt;
+  return v;
+}
+
+std::optional<std::uint64_t> parseSeed(std::string_view text) {
+  std::uint64_t v = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size()) return std::nullopt;
+  return v;
+}
+
+std::optional<double> parseNumber(const std::string& text, double min, double max) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v) || v < min || v > max) return std::nullopt;
+  return v;
+}
+
+void printTrial(std::ostream& out, const tools::TrialRecord& r, bool execute) {
+  out << std::fixed << std::setprecision(3) << "seed " << r.seed << ": " << (r.success ? "ok" : "FAILED");
+  if (!r.success) out << " in " << r.failure_stage << ": " << r.failure_reason;
+  if (r.planning_stats.is_object())
+    out << "; planning " << r.planning_stats.value("total_time_s", 0.0) << " s ("
+        << r.planning_stats.value("motions_planned", 0) << " motions, " << r.planning_stats.value("rebuilds", 0)
+        << " rebuilds)";
+  if (!r.mating_arm.empty())
+    out << ", est. execution " << r.estimated_duration_s << " s, " << r.handovers << " handovers, mating arm "
+        << r.mating_arm;
+  out << "\n";
+  if (!r.success && r.failure_message != r.failure_reason) out << "    " << r.failure_message << "\n";
+  if (!execute) return;
+  if (!r.executed_stages.empty() || r.reached_insertion) {
+    out << "    executed " << r.executed_s << " s simulated:";
+    for (const auto& st : r.executed_stages) out << " " << st.name << " " << st.time_s << ";";
+    out << "\n";
+  }
+  if (r.insertion_ran) {
+    out << "    insertion " << r.insertion_s << " s (linear " << r.linear_s << ", spiral " << r.spiral_s
+        << ", impedance " << r.impedance_s << "), peak " << r.peak_force_n << " N";
+    if (r.preassembly_error)
+      out << "; at pre-assembly lateral " << r.preassembly_error->lateral_m * 1e3 << " mm, axial "
+          << r.preassembly_error->axial_m * 1e3 << " mm, angle " << r.preassembly_error->angle_rad * 180.0 / M_PI
+          << " deg";
+    if (r.final_error)
+      out << "; final short " << r.final_error->axial_m * 1e3 << " mm, lateral " << r.final_error->lateral_m * 1e3
+          << " mm";
+    out << "\n";
+  }
+  out << "    wall " << r.wall_time_s << " s\n";
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
-  std::string assembly = "manifold", json_out;
-  std::uint64_t seed = 1;
-  int trials = 1;
-  bool execute = false;
-  planning::AssemblyPlannerOptions options;
+  tools::BenchmarkOptions options;
+  std::string json_out;
+  tools::Json plan_options = tools::Json::object();
   for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::cerr << "twinsert-plan: " << a << " needs a value\n";
-        std::exit(2);
+    const std::string flag = argv[i];
+    if (flag == "--help" || flag == "-h") {
+      usage("the end-to-end benchmark of the assembly job through the server");
+      return 0;
+    }
+    if (flag == "--execute") {
+      options.execute = true;
+      continue;
+    }
+    if (flag == "--no-perpendicular") {
+      plan_options["perpendicular_handover"] = "off";
+      continue;
+    }
+    if (flag != "--assembly" && flag != "--trials" && flag != "--seed" && flag != "--threads" && flag != "--json" &&
+        flag != "--strategy" && flag != "--time-budget")
+      return usage("unknown argument '" + flag + "'");
+    if (i + 1 >= argc) return usage(flag + " needs a value");
+    const std::string value = argv[++i];
+    if (flag == "--assembly") {
+      options.assembly = value;
+    } else if (flag == "--trials") {
+      const auto v = parseInteger(value, 1, kMaxTrials);
+      if (!v) return usage("--trials takes an integer in [1, " + std::to_string(kMaxTrials) + "], got '" + value + "'");
+      options.trials = static_cast<int>(*v);
+    } else if (flag == "--threads") {
+      const auto v = parseInteger(value, 1, kMaxThreads);
+      if (!v)
+        return usage("--threads takes an integer in [1, " + std::to_string(kMaxThreads) + "], got '" + value + "'");
+      options.threads = static_cast<int>(*v);
+    } else if (flag == "--seed") {
+      const auto v = parseSeed(value);
+      if (!v) return usage("--seed takes a non-negative integer, got '" + value + "'");
+      options.seed = *v;
+    } else if (flag == "--json") {
+      if (value.empty()) return usage("--json needs a file name");
+      json_out = value;
+    } else if (flag == "--strategy") {
+      try {
+        compliance::parseStrategy(value);
+      } catch (const std::invalid_argument& e) {
+        return usage(std::string("--strategy: ") + e.what());
       }
-      return argv[++i];
-    };
-    if (a == "--assembly")
-      assembly = next();
-    else if (a == "--seed")
-      seed = std::stoull(next());
-    else if (a == "--trials")
-      trials = std::stoi(next());
-    else if (a == "--json")
-      json_out = next();
-    else if (a == "--no-perpendicular")
-      options.perpendicular_handover = planning::AssemblyPlannerOptions::Perpendicular::Off;
-    else if (a == "--time-budget")
-      options.time_budget_s = std::stod(next());
-    else if (a == "--execute")
-      execute = true;
-    else {
-      std::cerr << "twinsert-plan: unknown argument " << a << "\n";
-      return 2;
+      options.strategy = value;
+    } else {  // --time-budget
+      const auto v = parseNumber(value, 0.01, 600.0);
+      if (!v) return usage("--time-budget takes seconds in [0.01, 600], got '" + value + "'");
+      plan_options["time_budget_s"] = *v;
     }
   }
-  const core::CellDescription cell = core::loadCell(std::string(TWINSERT_ASSETS_DIR) + "/cells/dual_ur3.json");
-  const core::AssemblyModel model = core::loadAssembly(std::string(TWINSERT_ASSETS_DIR) + "/parts/" + assembly);
-  planning::AssemblyPlanner planner(cell, model);
-  int ok = 0;
-  for (int k = 0; k < trials; ++k) {
-    const std::uint64_t s = seed + static_cast<std::uint64_t>(k);
-    options.seed = s;
-    tools::AssemblyRunResult run;
-    planning::AssemblyPlanResult r;
-    if (execute) {
-      tools::AssemblyRunOptions ro;
-      ro.seed = s;
-      ro.planner = options;
-      run = tools::runAssemblyOnTwin(cell, model, planner, ro);
-      r = run.plan;
-    } else {
-      const planning::TablePoses poses = planning::sampleTablePoses(planner, cell, s);
-      planning::AssemblyPlanRequest req;
-      req.T_world_mating_initial = poses.T_world_mating;
-      req.T_world_assembly_initial = poses.T_world_assembly;
-      r = planner.plan(req, options);
-    }
-    const auto& st = r.stats;
-    std::cout << std::fixed << std::setprecision(3) << "seed " << s << ": " << (r.success ? "ok" : "FAILED")
-              << " planning " << st.total_time_s << " s (graph " << st.graph_time_s << ", search " << st.search_time_s
-              << ", motion " << st.motion_time_s << "; " << st.motions_planned << " motions, " << st.edges_deleted
-              << " edges deleted, " << st.rebuilds << " rebuilds)";
-    if (r.success) {
-      ++ok;
-      std::cout << " est. execution " << r.plan.estimatedDuration() << " s, handovers " << r.plan.handovers
-                << " (best angle " << r.plan.best_handover_angle_rad * 180 / 3.14159265 << " deg), placements "
-                << r.plan.placements << ", mating arm " << r.plan.mating_arm << "\n";
-      if (!execute)
-        std::cout << "    mating hand clearance at full insertion "
-                  << tools::matingHandClearance(cell, model, r.plan) * 1000 << " mm\n";
-      for (const auto& stg : r.plan.stages)
-        std::cout << "    " << std::setw(24) << std::left << stg.name << std::right << stg.estimated_time_s << " s\n";
-      if (execute) {
-        std::cout << "    twin: " << (run.failure.empty() ? "assembled" : run.failure) << "\n    mating hand clearance "
-                  << run.hand_clearance_m * 1000 << " mm (" << run.clearance_replans << " replans)\n    executed "
-                  << run.execution.duration_s << " s simulated; at pre-assembly lateral "
-                  << run.preassembly_lateral_error_m * 1000 << " mm, axial " << run.preassembly_axial_error_m * 1000
-                  << " mm, angle " << run.preassembly_angle_error_rad * 180 / 3.14159265 << " deg; insertion "
-                  << run.insertion.total_time_s << " s (linear " << run.insertion.phase_time_s[0] << ", spiral "
-                  << run.insertion.phase_time_s[1] << ", impedance " << run.insertion.phase_time_s[2] << "), peak "
-                  << run.insertion.peak_force_n << " N, short " << run.final_depth_short_m * 1000 << " mm, lateral "
-                  << run.final_lateral_error_m * 1000 << " mm; wall " << run.wall_time_s << " s\n";
-        if (!run.failure.empty()) --ok;
-      }
-      if (!json_out.empty() && k == 0) std::ofstream(json_out) << planning::toJson(r.plan).dump(1) << "\n";
-    } else {
-      std::cout << "\n    " << r.failure_reason << "\n";
+  const std::string parts_dir = std::string(TWINSERT_ASSETS_DIR) + "/parts";
+  const std::vector<std::string> known = core::listAssemblies(parts_dir);
+  if (std::find(known.begin(), known.end(), options.assembly) == known.end()) {
+    std::string names;
+    for (const auto& n : known) names.append(names.empty() ? "" : ", ").append(n);
+    return usage("--assembly: unknown assembly '" + options.assembly + "' (known: " + names + ")");
+  }
+  if (!options.strategy.empty() && !options.execute)
+    return usage("--strategy applies to the insertion: it needs --execute");
+  if (!plan_options.empty()) options.extra_params["options"] = plan_options;
+  // Trials overrun by their own limits at worst; a file that cannot be written should fail first.
+  std::ofstream json_file;
+  if (!json_out.empty()) {
+    json_file.open(json_out);
+    if (!json_file) return usage("--json: cannot write '" + json_out + "'");
+  }
+
+  std::vector<tools::TrialRecord> records;
+  try {
+    records = tools::runBenchmark(options, &std::cerr);
+  } catch (const std::exception& e) {
+    std::cerr << "twinsert-plan: " << e.what() << "\n";
+    return 1;
+  }
+  for (const auto& r : records) printTrial(std::cout, r, options.execute);
+  const tools::BenchmarkSummary summary = tools::summarize(options, records);
+  tools::printSummary(std::cout, summary);
+  if (json_file.is_open()) {
+    json_file << tools::benchmarkToJson(options, summary, records).dump(1) << "\n";
+    if (!json_file) {
+      std::cerr << "twinsert-plan: writing " << json_out << " failed\n";
+      return 1;
     }
   }
-  std::cout << ok << "/" << trials << " planned\n";
-  return ok == trials ? 0 : 1;
+  return summary.successes == summary.trials ? 0 : 1;
 }

@@ -336,7 +336,8 @@ class InsertionController {
   // Starts the next yaw-search pass; false when the angles are used up.
   bool nextYawPass();
   Eigen::Vector3d p_cmd_ = Eigen::Vector3d::Zero();
-  double contact_travel_ = 0.0;  // travel along v at the surface: measured at contact, else nominal
+  double contact_travel_ = 0.0;   // travel along v at the surface: measured at contact, else nominal
+  bool surface_assumed_ = false;  // guided: in the hole without a contact; contact_travel_ is nominal
   std::unique_ptr<SpiralPath> spiral_;
   long spiral_index_ = 0;
   double spiral_clock_ = 0.0;

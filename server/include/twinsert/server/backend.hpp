@@ -20,6 +20,27 @@ struct PartPose {
   core::Pose T_world_part = core::Pose::Identity();
 };
 
+// Where an assembly's mating part is against a reference pose of it (pre-assembly, or fully
+// assembled), both in the assembly part's frame: the twin's ground truth.
+struct MatingError {
+  double axial_m = 0.0;    // along the insertion axis; positive: short of the reference
+  double lateral_m = 0.0;  // across the insertion axis
+  double angle_rad = 0.0;  // the rotation between the two
+};
+
+// The error of the mating part (true pose T_world_mating) against T_assembly_mating_reference,
+// with the insertion direction in the assembly part's frame (normalised here).
+MatingError matingError(const core::Pose& T_world_assembly, const core::Pose& T_world_mating,
+                        const core::Pose& T_assembly_mating_reference, const Eigen::Vector3d& direction_assembly);
+
+// Ground truth of the scene's assembly (twin): the mating part against its pre-assembly and its
+// assembled pose, and whether it counts as mated (the twin's insertion verdict: depth and fits).
+struct MatingTruth {
+  MatingError from_preassembly;
+  MatingError from_assembled;
+  bool mated = false;
+};
+
 class Backend {
  public:
   virtual ~Backend() = default;
@@ -37,6 +58,14 @@ class Backend {
   // `assembly`'s mating part cannot start now: e.g. the part is not at its pre-assembly pose over
   // the assembly part. nullopt when it can start, or when the backend cannot tell.
   virtual std::optional<std::string> insertionStartError(const std::string& assembly) const {
+    (void)assembly;
+    return std::nullopt;
+  }
+
+  // Where the backend has ground truth and the scene holds `assembly`'s two parts (scene.reset
+  // scenario table or insertion): the mating part against its pre-assembly and assembled poses.
+  // nullopt otherwise.
+  virtual std::optional<MatingTruth> trueMating(const std::string& assembly) const {
     (void)assembly;
     return std::nullopt;
   }

@@ -36,7 +36,8 @@ struct CellSnapshot {
 class ControlLoop {
  public:
   // realtime: pace every cycle to the wall clock; otherwise a running job goes as fast as the
-  // backend allows and an idle loop still ticks at the control period. job_watchdog_s: a job
+  // backend allows and an idle loop still ticks at the control period, advancing the backend only
+  // until every arm and gripper is at rest (so results do not depend on idle wall time). job_watchdog_s: a job
   // still running after this much backend time (the controller's clock, simulated on the twin)
   // is stopped like a cancel and fails with reason watchdog_timeout, so every job ends and no
   // trace grows without bound whatever a phase does.
@@ -73,6 +74,8 @@ class ControlLoop {
   // Why an `insert` job cannot start where the arm is (nullopt: it can).
   std::optional<std::string> insertionStartError(const InsertSpec& spec) const;
   void publish(double work_s);
+  // Every arm still and no gripper moving (an idle loop that is not paced stops advancing then).
+  bool cellAtRest();
   // True once the active job must stop from outside: the watchdog, or the backend's own reason
   // (Backend::jobFault). Sets abort_.
   bool abortRequested();
@@ -100,6 +103,8 @@ class ControlLoop {
   int executor_step_ = -1;
   Json execution_result_;   // the plan part of an assemble job's result
   int zeroing_cycles_ = 0;  // assemble: cycles left before the insertion starts (sensor zeroing)
+  // Ground truth at the start of the active job's insertion (twin; nullopt elsewhere).
+  std::optional<MatingTruth> preassembly_truth_;
   std::size_t trace_copied_ = 0;
   std::chrono::steady_clock::time_point trace_chunk_due_{};  // next journalTrace of the active job
   compliance::Phase last_phase_ = compliance::Phase::Idle;

@@ -66,6 +66,10 @@ struct TwinConfig {
   double part_friction = 0.3;
   double finger_friction = 0.8;
   double protective_stop_force_n = 150.0;  // UR default force limit on the true wrist force
+  // ... averaged over this window, s (at least one physics step). The controller's force estimate
+  // is a filtered quantity; a single 1 ms substep's impulse (a kinematic finger meeting a resting
+  // part, which the gripper's force-limited drive cannot produce) is not a sustained contact.
+  double protective_stop_window_s = 0.002;
   // The gripper and fingers are kinematic and pass into static bodies (table, torso, fixed parts);
   // the overlap loads the wrist as a contact of this stiffness (pads, fingers and arm in series), so
   // the sensor reads the push and the protective stop trips, while the arm is not pushed back.

@@ -142,12 +142,21 @@ class CollisionWorld {
   bool isCollisionAllowed(std::string_view object_a, std::string_view object_b) const;
 
   // ---- Queries on the current state.
-  // Any checked pair in collision (shapes overlapping); stops at the first one found.
-  bool inCollision();
+  // Any checked pair in collision (shapes overlapping), or with clearance_m > 0 (m) closer than
+  // that; stops at the first one found. Throws std::invalid_argument for a negative clearance.
+  bool inCollision(double clearance_m = 0.0);
   // Every checked pair in collision, each object pair once.
   std::vector<CollisionPair> collidingPairs();
   // The checked pair at the smallest signed distance, if any is below max_distance (m, > 0).
   DistanceResult minimumDistance(double max_distance);
+  // The same over the pairs with an object that moves with `arm` (its moving links, the parts it
+  // holds): how close that arm comes to anything, whatever the other arm's state.
+  DistanceResult armClearance(std::string_view arm, double max_distance);
+  // R, m/rad: no point of the arm's moving geometry (links, attached parts) moves further than
+  // R * max_j |dq_j| for a small joint change dq from the current configuration. The sum over the
+  // six joints of the farthest distal bounding sphere from the joint's axis point; it changes by
+  // O(R * |dq|) along the change, which callers absorb in a safety factor.
+  double sweepRadius(std::string_view arm);
 
   // Sets both arms (see setDualArmJoints) and answers inCollision(); the world keeps these
   // configurations, so collidingPairs() can explain a positive answer.
@@ -155,10 +164,11 @@ class CollisionWorld {
 
   // Moves one arm from q_from to q_to along the straight joint-space line, the other arm and the
   // parts as they are now, checking states no further apart than max_joint_step (rad, > 0, on
-  // every joint) including both ends, in order from q_from. Reports the first state in collision.
-  // The arm returns to its configuration from before the call.
+  // every joint) including both ends, in order from q_from. Reports the first state in collision
+  // (closer than clearance_m, m, when that is > 0). The arm returns to its configuration from
+  // before the call.
   SegmentCheckResult checkArmSegment(std::string_view arm, const core::Joint6& q_from, const core::Joint6& q_to,
-                                     double max_joint_step);
+                                     double max_joint_step, double clearance_m = 0.0);
 
  private:
   struct Impl;

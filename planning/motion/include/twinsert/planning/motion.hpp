@@ -40,6 +40,12 @@ struct RrtConnectOptions {
   double time_budget_s = 0.5;    // wall time for RRTConnect's solve (not counting simplification)
   double range_rad = 0.2;        // RRTConnect step (the authors' newer code uses 0.2 rad)
   double check_step_rad = 0.02;  // state validity resolution along edges, on every joint (max-norm)
+  // Clearance the path keeps from everything the arm may not touch, m (0: touching is the only
+  // failure). What execution adds to a plan (servo tracking at the waypoints, parts settling where
+  // they were placed, calibration) must fit in it. The search keeps c = min(clearance_m, half the
+  // clearance of the start and of the goal) at its sampled states, and the returned path is then
+  // certified continuously (certifyClearance) to keep c / 2 on every configuration of it.
+  double clearance_m = 0.0;
   bool simplify = true;  // OMPL PathSimplifier (reduce vertices, shortcuts, reduce vertices), checked again after
   double simplify_budget_s = 0.1;
   std::uint64_t seed = 1;  // OMPL RNG seed: same seed + same world => same path
@@ -58,6 +64,8 @@ struct MotionPlanResult {
   std::vector<core::Joint6> path;
   double planning_time_s = 0.0;  // wall, checks + RRT + simplification
   double simplify_time_s = 0.0;
+  // With clearance_m > 0: the clearance certified on every configuration of the path (m).
+  double certified_clearance_m = 0.0;
 };
 
 // Plans a collision-free joint-space path for `arm` from start to goal in `world` as it is now (the
@@ -76,6 +84,23 @@ MotionPlanResult planArmMotion(CollisionWorld& world, std::string_view arm, cons
 // An empty path is invalid. The world's configuration of `arm` is restored.
 std::string validateJointPath(CollisionWorld& world, std::string_view arm, const std::vector<core::Joint6>& path,
                               const ArmJointLimits& limits, double check_step_rad = 0.02);
+
+// Conservative advancement along the path's straight joint-space segments: from a configuration
+// at clearance d (CollisionWorld::armClearance) no configuration within (d - clearance_m) / R on
+// every joint comes closer than clearance_m, R being the arm's sweep radius
+// (CollisionWorld::sweepRadius, with a 10% margin for its change along the step). Steps of that
+// length cover each segment end to end, so the certificate holds for every configuration on the
+// path, not only for sampled ones. A configuration closer than clearance_m + R * min_step_rad
+// fails it. The world's configuration of `arm` is restored.
+struct ClearanceCertificate {
+  bool certified = false;
+  double min_clearance_m = 0.0;  // smallest clearance met at a checked configuration
+  int states_checked = 0;
+  std::string failure_reason;  // empty when certified: the segment, fraction and pair otherwise
+};
+ClearanceCertificate certifyClearance(CollisionWorld& world, std::string_view arm,
+                                      const std::vector<core::Joint6>& path, double clearance_m,
+                                      double min_step_rad = 5e-4);
 
 // Time parameterization: the path is followed segment by segment along straight joint-space lines;
 // on each segment all joints move in sync with one trapezoidal (or triangular) velocity profile of

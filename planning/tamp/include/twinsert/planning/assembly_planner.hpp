@@ -26,6 +26,20 @@
 // budget, a straight-line move with an IK branch change or a collision) deletes its edge or node
 // and the search runs again. When the graph is exhausted, handover and placement poses are
 // resampled (new seed) and the graph rebuilt, until the time budget is spent.
+//
+// Reorientation (issue 19): one arm alone cannot turn a small block over (no grasp is clear of the
+// table in two of its placements), so a block lying on a face whose table grasps all miss the goal
+// (an RJ45 jack with its opening up) has no plan. When every ordinary attempt has failed on the
+// assembly part, the planner first moves it, both hands free at their start configurations and
+// the mating part still on the table: the same regrasp graph, with both arms and handovers, whose
+// goal is the part resting in another stable placement (at its own spot in four yaws, or at
+// sampled table positions), released, the hand back at its start. Two hands across opposite faces
+// of one small block must each hold only its end: the graph takes every grasp clear of the table
+// at either end plus variants of them backed off along the approach, and directed handover poses
+// ask for pads that do not overlap along the shared approach axis. The placements on another face
+// are tried in order of how many of their table-clear grasps reach the goal (none: skipped); after
+// each reorientation the whole job is planned again from there, and its steps follow stages
+// "assembly: reorient 1", 2, ... Plans that succeed without it are unchanged.
 #pragma once
 
 #include <atomic>
@@ -76,7 +90,10 @@ struct AssemblyPlannerOptions {
   double gripper_speed_mps = 0.1;
   double gripper_force_n = 60.0;
   int max_rebuilds = 4;  // graph rebuilds with fresh floating/placement poses per part
-  RrtConnectOptions rrt;
+  // Joint motions keep 6 mm from everything at their sampled states and certify 3 mm on every
+  // configuration (RrtConnectOptions::clearance_m): a path that grazes a part is one servo lag or
+  // one settled placement away from a protective stop (issue 19, table seed 7003).
+  RrtConnectOptions rrt{.clearance_m = 0.006};
   // Cooperative cancellation (server shutdown): when set and true, the plan stops at its next
   // check (between graph builds, searches and motions, and inside RRT-connect) and fails with
   // "planning cancelled". Not owned; must outlive the call. rrt.cancel is taken from here.
