@@ -145,7 +145,7 @@ void InsertionController::start(const core::ArmState& s) {
   pass_transition_ = false;
   p_cmd_ = p_start_;
   contact_travel_ = goal_.approach_distance_m;
-  surface_assumed_ = false;
+  surface_ = SurfaceReference::Measured;
   spiral_.reset();
   spiral_index_ = 0;
   result_ = InsertionResult{};
@@ -451,6 +451,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     // a step): no search needed.
     if (contact_travel_ - goal_.approach_distance_m > params_.surface_tolerance_m) {
       contact_travel_ = goal_.approach_distance_m;
+      surface_ = SurfaceReference::AssumedInHole;
       enterImpedance(t, depth);
       return;
     }
@@ -493,7 +494,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
   // already in the hole: straight to the insertion, whose speed does not wait for the bottom.
   if (guided() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
     contact_travel_ = goal_.approach_distance_m;
-    surface_assumed_ = true;
+    surface_ = SurfaceReference::AssumedFree;
     p_cmd_ = p;
     enterImpedance(t, depth);
     return;
@@ -754,16 +755,19 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
 }
 
 void InsertionController::stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
-  // Depth from an assumed surface (no contact was felt) is only as good as the pre-assembly pose:
-  // a part handed over 0.5 mm short reached the nominal depth in free space and stopped 1 mm out
-  // of its socket (issue 19, power_plug and vacuum_tube, guided). Then the depth counts only once
-  // the part meets its stop.
-  if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m &&
-      (!surface_assumed_ || axial_force >= params_.contact_force_n)) {
+  // Depth from an assumed (nominal) surface is only as good as the pre-assembly pose: a part
+  // handed over 0.5 mm short reached the nominal depth and was released up to 1 mm out of its
+  // socket (issue 19, power_plug and vacuum_tube through the server). Then the depth counts only
+  // at the part's stop: met in free space (guided, no contact before), the first resistance;
+  // contact already inside the hole (the part slides in against friction or a step), only the
+  // seat below (no progress under the push).
+  const bool at_stop = surface_ == SurfaceReference::Measured ||
+                       (surface_ == SurfaceReference::AssumedFree && axial_force >= params_.contact_force_n);
+  if (depth >= goal_.insertion_depth_m - goal_.depth_tolerance_m && at_stop) {
     reachedDepth(t);
     return;
   }
-  if (surface_assumed_ && depth > goal_.insertion_depth_m + params_.approach_overtravel_m) {
+  if (surface_ != SurfaceReference::Measured && depth > goal_.insertion_depth_m + params_.approach_overtravel_m) {
     abort(AbortReason::NoContact, "travelled past the full depth without meeting the stop", t);
     return;
   }

@@ -762,9 +762,11 @@ TEST(Insertion, FalseFindResumesTheSpiral) {
 }
 
 TEST(InsertionEase, PushEasesForTheSetTimeBeforeSuccessAndIsOffByDefault) {
-  // The hole right under the start: the part meets the bottom with the linear search's push and
-  // is in at once. Off, the insertion succeeds in that cycle with the push still on; on, the push
-  // eases to ease_push_force_n for ease_time_s first, still at depth.
+  // The hole right under the start: the part meets the bottom with the linear search's push, below
+  // the nominal surface, so the depth counts from that assumed surface and the insertion waits
+  // for the seat (no progress under the push for seat_time_s: a part handed over short would
+  // otherwise be let go short of its stop). Off, it then succeeds with the push still on; on, the
+  // push eases to ease_push_force_n for ease_time_s first, still at depth.
   for (const double ease_s : {0.0, 0.4}) {
     ScriptedArm arm;
     const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
@@ -787,12 +789,17 @@ TEST(InsertionEase, PushEasesForTheSetTimeBeforeSuccessAndIsOffByDefault) {
     const double axial_end = -arm.state().wrench_sensor.z();
     const double end_depth = start.z() - kApproach - arm.state().T_world_tcp.translation().z();
     if (ease_s == 0.0) {
-      EXPECT_NEAR(arm.state().time_s, in_at, 3.5 * ScriptedArm::kPeriod) << "success as soon as it is in";
+      // Seated: the push builds to the impedance's and the soft bottom stops giving (about 0.13 s),
+      // then seat_time_s without progress.
+      EXPECT_GE(arm.state().time_s - in_at, params.seat_time_s) << "success only once seated";
+      EXPECT_LE(arm.state().time_s - in_at, params.seat_time_s + 0.2) << "success once seated";
       EXPECT_GT(axial_end, params.contact_force_n) << "let go with the push on";
     } else {
       // The search's admittance eases it (time constant about 0.13 s on this 2e4 N/m bottom).
-      EXPECT_NEAR(arm.state().time_s - in_at, ease_s, 3.5 * ScriptedArm::kPeriod);
-      EXPECT_LE(axial_end, params.ease_push_force_n + 0.5) << "eased";
+      EXPECT_GE(arm.state().time_s - in_at, params.seat_time_s + ease_s);
+      EXPECT_LE(arm.state().time_s - in_at, params.seat_time_s + 0.2 + ease_s);
+      // From the seated push (12 N) rather than the contact force: e^-3 of it is left.
+      EXPECT_LE(axial_end, params.ease_push_force_n + 0.75) << "eased";
       EXPECT_GT(axial_end, 0.0) << "let go resting on the bottom";
       EXPECT_GT(end_depth, kDepth - goalDown().depth_tolerance_m) << "still at depth";
     }

@@ -336,8 +336,12 @@ class InsertionController {
   // Starts the next yaw-search pass; false when the angles are used up.
   bool nextYawPass();
   Eigen::Vector3d p_cmd_ = Eigen::Vector3d::Zero();
-  double contact_travel_ = 0.0;   // travel along v at the surface: measured at contact, else nominal
-  bool surface_assumed_ = false;  // guided: in the hole without a contact; contact_travel_ is nominal
+  double contact_travel_ = 0.0;  // travel along v at the surface: measured at contact, else nominal
+  // Where contact_travel_ comes from: a contact at the surface, or the nominal surface when the
+  // part was found already in the hole (no contact before it: AssumedFree; contact below the
+  // surface: AssumedInHole).
+  enum class SurfaceReference { Measured, AssumedFree, AssumedInHole };
+  SurfaceReference surface_ = SurfaceReference::Measured;
   std::unique_ptr<SpiralPath> spiral_;
   long spiral_index_ = 0;
   double spiral_clock_ = 0.0;
