@@ -5,20 +5,42 @@
 
 #include "twin_test_util.hpp"
 #include "twinsert/core/part_model.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
+#include "twinsert/twin/insertion_scene.hpp"
 #include "twinsert/twin/part_spec.hpp"
-#include "twinsert/twin/test_parts.hpp"
 
 namespace {
 
 using twinsert::core::Pose;
+using twinsert::twin::ContactModel;
 using twinsert::twin::SquarePegHole;
 using twinsert::twin::TwinCell;
+using twinsert::twin::TwinConfig;
 using twinsert::twin::testing::ArmDriver;
 using twinsert::twin::testing::downPose;
+
+// Argument "compound" 0: the feature contact model; 1: the compound reference model (the default).
+TwinConfig configFor(const benchmark::State& state) {
+  TwinConfig c;
+  c.contact_model = state.range(0) == 0 ? ContactModel::Features : ContactModel::Compound;
+  return c;
+}
 
 void reportRealTimeFactor(benchmark::State& state, double period) {
   state.counters["real_time_factor"] =
       benchmark::Counter(static_cast<double>(state.iterations()) * period, benchmark::Counter::kIsRate);
+}
+
+// The timed loop of the contact benchmarks: a slow ±0.5 mm stroke along `axis` (world) about the
+// TCP's present pose keeps the held part's contacts sliding.
+void strokeAlong(benchmark::State& state, ArmDriver& drv, const Eigen::Vector3d& axis) {
+  const Pose base = drv.kinematics().tcpInWorld(drv.commanded());
+  long i = 0;
+  for (auto _ : state) {
+    Pose T = base;
+    T.translation() += axis * (0.0005 * std::sin(static_cast<double>(i++) * 0.05));
+    drv.servo(drv.solve(T, drv.commanded()));
+  }
 }
 
 void BM_TwinStep_Idle(benchmark::State& state) {
@@ -68,14 +90,7 @@ void BM_TwinStep_Insertion(benchmark::State& state) {
     state.SkipWithError("set-up failed: the peg is not held in contact with the block");
     return;
   }
-  const Pose base = right.kinematics().tcpInWorld(right.commanded());
-  long i = 0;
-  for (auto _ : state) {
-    // A slow ±0.5 mm stroke along the hole keeps the contact sliding.
-    Pose T = base;
-    T.translation().z() += 0.0005 * std::sin(static_cast<double>(i++) * 0.05);
-    right.servo(right.solve(T, right.commanded()));
-  }
+  strokeAlong(state, right, Eigen::Vector3d::UnitZ());
   benchmark::DoNotOptimize(cell.truePartPose(peg));
   state.counters["contacts"] = static_cast<double>(cell.contacts().size());
   reportRealTimeFactor(state, cell.controlPeriod());
@@ -87,7 +102,7 @@ BENCHMARK(BM_TwinStep_Insertion)->Unit(benchmark::kMicrosecond);
 // axial stroke so the contacts slide.
 void BM_TwinStep_ManifoldInsertion(benchmark::State& state) {
   const twinsert::core::AssemblyModel m = twinsert::core::loadAssembly(TWINSERT_ASSETS_DIR "/parts/manifold");
-  TwinCell cell(twinsert::twin::testing::loadTestCell());
+  TwinCell cell(twinsert::twin::testing::loadTestCell(), configFor(state));
   const int arm = cell.armIndex("right");
   const auto& desc = cell.cellDescription().arm("right");
   Pose T_world_assembly(Eigen::Translation3d(0.36, -0.24, cell.cellDescription().table.topHeight()));
@@ -114,18 +129,42 @@ void BM_TwinStep_ManifoldInsertion(benchmark::State& state) {
     state.SkipWithError("set-up failed: the connector is not held in contact with its counterpart");
     return;
   }
-  const Pose base = drv.kinematics().tcpInWorld(drv.commanded());
-  long i = 0;
-  for (auto _ : state) {
-    Pose T = base;
-    T.translation().z() += 0.0005 * std::sin(static_cast<double>(i++) * 0.05);
-    drv.servo(drv.solve(T, drv.commanded()));
-  }
+  strokeAlong(state, drv, Eigen::Vector3d::UnitZ());
   benchmark::DoNotOptimize(cell.truePartPose(part));
   state.counters["contacts"] = static_cast<double>(cell.contacts().size());
   reportRealTimeFactor(state, cell.controlPeriod());
 }
-BENCHMARK(BM_TwinStep_ManifoldInsertion)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_TwinStep_ManifoldInsertion)->ArgName("compound")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+// The D-sub 25 plug (25 pins and the D shell, 70 pieces) half inserted into its socket (445
+// pieces), from the insertion scene the trials use, moved sideways until it presses a wall (0.15 mm
+// radial clearance of the shell, 0.1 mm of the pins), with the same slow axial stroke.
+void BM_TwinStep_Dsub25Insertion(benchmark::State& state) {
+  const twinsert::core::AssemblyModel m = twinsert::core::loadAssembly(TWINSERT_ASSETS_DIR "/parts/dsub25");
+  TwinCell cell(twinsert::twin::testing::loadTestCell(), configFor(state));
+  const twinsert::twin::InsertionTask task = twinsert::twin::taskFromAssembly(cell.cellDescription(), m);
+  const twinsert::twin::InsertionScene scene = twinsert::twin::setUpInsertionScene(cell, task, {});
+  ArmDriver drv(cell, scene.arm, cell.cellDescription().arm(task.arm));
+  const Eigen::Vector3d down = task.insertionDirectionWorld();
+  const Eigen::Vector3d side = down.unitOrthogonal();
+  Pose half = task.preAssemblyTcpPose();
+  half.translation() += down * (task.approachDistance() + 0.5 * task.insertion_depth_m);
+  drv.moveTo(half, 0.02);
+  // Sideways in 0.05 mm steps until the plug presses a wall (where depends on the grasp's settling).
+  for (int k = 0; k < 8 && cell.contactNormalForce(m.mating.name, m.assembly.name) <= 0.0; ++k) {
+    half.translation() += side * 0.00005;
+    drv.moveTo(half, 0.005);
+    drv.hold(0.1);
+  }
+  if (!cell.heldPart(scene.arm) || cell.contactNormalForce(m.mating.name, m.assembly.name) <= 0.0) {
+    state.SkipWithError("set-up failed: the plug is not held in contact with its socket");
+    return;
+  }
+  strokeAlong(state, drv, -down);
+  state.counters["contacts"] = static_cast<double>(cell.contacts().size());
+  reportRealTimeFactor(state, cell.controlPeriod());
+}
+BENCHMARK(BM_TwinStep_Dsub25Insertion)->ArgName("compound")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -3,9 +3,10 @@ add_library(twinsert_twin
   src/twin_cell.cpp
   src/bullet_shapes.cpp
   src/convex_pair_algorithm.cpp
+  src/feature_contact.cpp
   src/ft_sensor_model.cpp
   src/servo_model.cpp
-  src/test_parts.cpp
+  src/builtin_parts.cpp
   src/insertion_scene.cpp)
 add_library(twinsert::twin ALIAS twinsert_twin)
 target_include_directories(twinsert_twin PUBLIC include)

@@ -10,7 +10,7 @@
 #include "twinsert/server/insert_request.hpp"
 #include "twinsert/twin/insertion_scene.hpp"
 #include "twinsert/twin/part_spec.hpp"
-#include "twinsert/twin/test_parts.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
 #include "twinsert/twin/twin_cell.hpp"
 
 namespace twinsert::server {

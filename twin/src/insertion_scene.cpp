@@ -6,7 +6,7 @@
 #include <stdexcept>
 
 #include "twinsert/twin/part_spec.hpp"
-#include "twinsert/twin/test_parts.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
 
 namespace twinsert::twin {
 

@@ -13,6 +13,7 @@
 
 #include "bullet_shapes.hpp"
 #include "convex_pair_algorithm.hpp"
+#include "feature_contact.hpp"
 
 namespace twinsert::twin {
 
@@ -60,8 +61,33 @@ class CappedDispatcher : public btCollisionDispatcher {
     return m;
   }
 
+  // Bodies whose contact the feature model makes (feature_contact.hpp). The model must outlive
+  // every algorithm the dispatcher creates for the pair.
+  void registerFeaturePair(const detail::FeaturePairModel* model) { feature_pairs_.push_back(model); }
+
+  // A registered pair, as the broadphase hands it over (each body with its own shape, not a
+  // compound's child), gets the feature contact algorithm; everything else Bullet's.
+  btCollisionAlgorithm* findAlgorithm(const btCollisionObjectWrapper* w0, const btCollisionObjectWrapper* w1,
+                                      btPersistentManifold* shared, ebtDispatcherQueryType type) override {
+    if (type == BT_CONTACT_POINT_ALGORITHMS && !feature_pairs_.empty() &&
+        w0->getCollisionShape() == w0->getCollisionObject()->getCollisionShape() &&
+        w1->getCollisionShape() == w1->getCollisionObject()->getCollisionShape()) {
+      const btCollisionObject* o0 = w0->getCollisionObject();
+      const btCollisionObject* o1 = w1->getCollisionObject();
+      for (const detail::FeaturePairModel* m : feature_pairs_) {
+        if ((m->a.object == o0 && m->b.object == o1) || (m->a.object == o1 && m->b.object == o0)) {
+          btCollisionAlgorithmConstructionInfo ci(this, -1);
+          ci.m_manifold = shared;
+          return detail::createFeatureContactAlgorithm(ci, w0, w1, *m);
+        }
+      }
+    }
+    return btCollisionDispatcher::findAlgorithm(w0, w1, shared, type);
+  }
+
  private:
   double cap_;
+  std::vector<const detail::FeaturePairModel*> feature_pairs_;
 };
 
 // Bullet gives a contact the product of its two bodies' friction coefficients, so two parts of
@@ -99,6 +125,8 @@ struct TwinCell::Impl {
 
   struct Part {
     std::string name;
+    std::shared_ptr<const PartSpec> spec;  // for the feature model of pairs with later parts
+    double margin_m = 0.0;
     int body = -1;
     Pose T_body_part = Pose::Identity();  // part frame in the body (principal centre-of-mass) frame
     bool dynamic = false;
@@ -165,7 +193,9 @@ struct TwinCell::Impl {
   std::unique_ptr<btDefaultCollisionConfiguration> collision_config;
   btGjkEpaPenetrationDepthSolver pd_solver;  // as the default configuration's
   std::unique_ptr<detail::SeparatingAxisHullCreateFunc> hull_pair_create;
-  std::unique_ptr<btCollisionDispatcher> dispatcher;
+  std::unique_ptr<CappedDispatcher> dispatcher;
+  // Declared before the world, so that they outlive the algorithms the world's pairs hold.
+  std::vector<std::unique_ptr<detail::FeaturePairModel>> feature_pairs;
   std::unique_ptr<btDbvtBroadphase> broadphase;
   std::unique_ptr<btSequentialImpulseConstraintSolver> solver;
   std::unique_ptr<btDiscreteDynamicsWorld> world;
@@ -515,13 +545,25 @@ int TwinCell::addPart(const PartSpec& spec, const Pose& T_world_part_nominal, bo
   b.name = spec.name;
   b.kind = part.dynamic ? BodyKind::Part : BodyKind::Static;
   b.part = static_cast<int>(w.parts.size());
-  b.shape = detail::buildCompound(spec.geometry, part.T_body_part,
-                                  spec.margin_m > 0.0 ? spec.margin_m : config_.part_margin_m);
+  part.margin_m = spec.margin_m > 0.0 ? spec.margin_m : config_.part_margin_m;
+  b.shape = detail::buildCompound(spec.geometry, part.T_body_part, part.margin_m);
   const double friction = spec.friction >= 0.0 ? spec.friction : config_.part_friction;
   const int group = part.dynamic ? kGroupPart : kGroupStatic;
   const int mask = part.dynamic ? (kGroupStatic | kGroupRobot | kGroupPart) : (kGroupPart | kGroupTool);
   part.body = w.addBody(std::move(b), T_world_part * part.T_body_part.inverse(), spec.mass_kg, principal, group, mask,
                         friction);
+  if (config_.contact_model == ContactModel::Features && !spec.features.empty()) {
+    part.spec = std::make_shared<const PartSpec>(spec);
+    const btCollisionObject* object = w.bodies[part.body].body.get();
+    for (const Impl::Part& other : w.parts) {
+      if (!other.spec) continue;
+      auto model = detail::makeFeaturePair(*part.spec, part.T_body_part, part.margin_m, object, *other.spec,
+                                           other.T_body_part, other.margin_m, w.bodies[other.body].body.get());
+      if (!model) continue;
+      w.dispatcher->registerFeaturePair(model.get());
+      w.feature_pairs.push_back(std::move(model));
+    }
+  }
   w.parts.push_back(part);
   parts_.push_back({spec.name});
   return static_cast<int>(w.parts.size()) - 1;

@@ -9,7 +9,9 @@
 #include <cstdio>
 #include <limits>
 #include <numbers>
+#include <tuple>
 
+#include "feature_contact.hpp"
 #include "twin_test_util.hpp"
 #include "twinsert/core/part_model.hpp"
 #include "twinsert/twin/insertion_scene.hpp"
@@ -23,37 +25,15 @@ using testing::ArmDriver;
 using testing::loadTestCell;
 
 constexpr double kMaxPenetration = 1e-4;  // 0.1 mm
+// The feature model's hole-edge contacts give more (rj45 misaligned: 0.14 mm; docs/twin.md, limits).
+constexpr double kMaxPenetrationFeatures = 2e-4;
 constexpr double kMaxAlignedForce = 20.0;
-
-// Vertices of a collision piece in its owner's frame (enough to bound it; cylinders by their
-// bounding box).
-std::vector<Eigen::Vector3d> pieceVertices(const core::CollisionGeometry& g) {
-  std::vector<Eigen::Vector3d> local;
-  switch (g.type) {
-    case core::GeometryType::ConvexHull:
-      local = g.hull_points;
-      break;
-    case core::GeometryType::Mesh:
-      if (g.mesh) local.assign(g.mesh->vertices.begin(), g.mesh->vertices.end());
-      break;
-    default: {
-      const Eigen::Vector3d half =
-          g.type == core::GeometryType::Box
-              ? Eigen::Vector3d(0.5 * g.box_size)
-              : Eigen::Vector3d(g.radius, g.radius, g.type == core::GeometryType::Sphere ? g.radius : 0.5 * g.length);
-      for (int i = 0; i < 8; ++i)
-        local.emplace_back((i & 1 ? 1 : -1) * half.x(), (i & 2 ? 1 : -1) * half.y(), (i & 4 ? 1 : -1) * half.z());
-    }
-  }
-  for (auto& p : local) p = g.T_link_geometry * p;
-  return local;
-}
 
 // World-axis bounds of a part at T_world_part.
 Eigen::AlignedBox3d worldBounds(const core::PartModel& m, const Pose& T_world_part) {
   Eigen::AlignedBox3d box;
   for (const auto& g : m.compound)
-    for (const auto& p : pieceVertices(g)) box.extend(T_world_part * p);
+    for (const auto& p : detail::pieceHullPoints(g)) box.extend(T_world_part * p);
   return box;
 }
 
@@ -197,10 +177,23 @@ double largestChamfer(const core::AssemblyModel& m) {
   return c;
 }
 
-class TwinAssembly : public ::testing::TestWithParam<std::string> {};
+// Every assembly on the compound reference model (the default) and on the feature contact model.
+class TwinAssembly : public ::testing::TestWithParam<std::tuple<std::string, ContactModel>> {
+ protected:
+  static const std::string& name() { return std::get<0>(GetParam()); }
+  static TwinConfig config() {
+    TwinConfig c;
+    c.contact_model = std::get<1>(GetParam());
+    return c;
+  }
+  static double maxPenetration() {
+    return std::get<1>(GetParam()) == ContactModel::Features ? kMaxPenetrationFeatures : kMaxPenetration;
+  }
+  static const char* modelName() { return std::get<1>(GetParam()) == ContactModel::Features ? "features" : "compound"; }
+};
 
 TEST_P(TwinAssembly, AlignedInsertionReachesFullDepthWithLowForce) {
-  AssemblyScene s(GetParam(), Eigen::Vector3d::Zero());
+  AssemblyScene s(name(), Eigen::Vector3d::Zero(), config());
   ASSERT_GT(s.pad_overlap, 0.002) << "pads cannot reach the part clear of the counterpart";
   ASSERT_EQ(s.grasp(), core::GripperStatus::StoppedOnObjectClosing);
   ASSERT_EQ(s.cell->heldPart(s.arm), std::optional<int>(s.moving));
@@ -220,9 +213,9 @@ TEST_P(TwinAssembly, AlignedInsertionReachesFullDepthWithLowForce) {
   const InsertionError e = s.error();
   const core::SuccessTolerance& tol = s.model.mating.success_tolerance;
   std::printf(
-      "[figures] %s aligned: gap %.3f mm of depth %.1f mm (tol %.2f), lateral %.3f mm (tol %.2f), angle %.3f deg "
+      "[figures] %s %s aligned: gap %.3f mm of depth %.1f mm (tol %.2f), lateral %.3f mm (tol %.2f), angle %.3f deg "
       "(tol %.2f), peak axial %.2f N, final %.2f N, max penetration %.4f mm, %zu+%zu pieces, sim %.1f s\n",
-      GetParam().c_str(), e.gap * 1e3, depth * 1e3, tol.axial * 1e3, e.lateral * 1e3, tol.lateral * 1e3,
+      name().c_str(), modelName(), e.gap * 1e3, depth * 1e3, tol.axial * 1e3, e.lateral * 1e3, tol.lateral * 1e3,
       e.angle * 180 / std::numbers::pi, tol.angle * 180 / std::numbers::pi, peak, s.axialForce(),
       s.cell->maxPenetrationSinceReset() * 1e3, s.model.mating.compound.size(), s.model.assembly.compound.size(),
       s.cell->time());
@@ -231,16 +224,16 @@ TEST_P(TwinAssembly, AlignedInsertionReachesFullDepthWithLowForce) {
   EXPECT_LT(e.lateral, tol.lateral);
   EXPECT_LT(e.angle, tol.angle);
   EXPECT_LT(peak, kMaxAlignedForce);
-  EXPECT_LT(s.cell->maxPenetrationSinceReset(), kMaxPenetration);
+  EXPECT_LT(s.cell->maxPenetrationSinceReset(), maxPenetration());
 }
 
 TEST_P(TwinAssembly, MisalignedPartDoesNotEnterAndForceRisesToThePush) {
-  const core::AssemblyModel m = core::loadAssembly(std::string(TWINSERT_ASSETS_DIR "/parts/") + GetParam());
+  const core::AssemblyModel m = core::loadAssembly(std::string(TWINSERT_ASSETS_DIR "/parts/") + name());
   // Beyond the capture range: the widest clearance on both sides plus the largest chamfer pair,
   // along world x (the TCP's shear axis).
   const double offset = m.max_diametral_clearance + largestPairChamfer(m);
   const Eigen::Vector3d off(offset, 0.0, 0.0);
-  AssemblyScene s(GetParam(), off);
+  AssemblyScene s(name(), off, config());
   ASSERT_GT(s.pad_overlap, 0.002);
   ASSERT_EQ(s.grasp(), core::GripperStatus::StoppedOnObjectClosing);
   s.drv->hold(0.1);
@@ -253,20 +246,169 @@ TEST_P(TwinAssembly, MisalignedPartDoesNotEnterAndForceRisesToThePush) {
   const double measured = s.push(f_cmd, 0.8);
   const InsertionError e = s.error();
   std::printf(
-      "[figures] %s misaligned by %.2f mm: gap %.3f mm (depth %.1f mm), force %.2f N of %.1f N, "
-      "max penetration %.4f mm, sim %.1f s\n",
-      GetParam().c_str(), offset * 1e3, e.gap * 1e3, depth * 1e3, measured, f_cmd,
-      s.cell->maxPenetrationSinceReset() * 1e3, s.cell->time());
+      "[figures] %s %s misaligned by %.2f mm: gap %.3f mm (depth %.1f mm), force %.2f N of %.1f N, "
+      "max penetration %.4f mm (%.4f mm at the end), sim %.1f s\n",
+      name().c_str(), modelName(), offset * 1e3, e.gap * 1e3, depth * 1e3, measured, f_cmd,
+      s.cell->maxPenetrationSinceReset() * 1e3, s.cell->currentMaxPenetration() * 1e3, s.cell->time());
   // On the rim, not in: it may sink into an entry chamfer it overhangs (pins on bore chamfers).
   EXPECT_GT(e.gap, depth - largestChamfer(s.model));
   EXPECT_NEAR(measured, f_cmd, 0.05 * f_cmd);
   EXPECT_GT(s.cell->contactNormalForce(s.model.mating.name, s.model.assembly.name), 0.9 * f_cmd);
-  EXPECT_LT(s.cell->maxPenetrationSinceReset(), kMaxPenetration);
+  EXPECT_LT(s.cell->maxPenetrationSinceReset(), maxPenetration());
+}
+
+// Side by side, feature model against the compound reference: the aligned stroke of every
+// assembly, to 0.5 mm short of the seat, gives the same depth and force curves. Both slide freely
+// through the clearance: a feature model that made contact where the true solids do not (a wrong
+// distance, a tile, a rim filter) would show as force here.
+TEST(TwinAssemblySideBySide, AlignedInsertionCurvesAgreeWithTheReferenceModel) {
+  for (const std::string& name : core::listAssemblies(TWINSERT_ASSETS_DIR "/parts")) {
+    std::vector<std::vector<std::pair<double, double>>> curves;  // per model: (depth, axial force) per cycle
+    for (const ContactModel model : {ContactModel::Features, ContactModel::Compound}) {
+      TwinConfig cfg;
+      cfg.contact_model = model;
+      AssemblyScene s(name, Eigen::Vector3d::Zero(), cfg);
+      ASSERT_EQ(s.grasp(), core::GripperStatus::StoppedOnObjectClosing) << name;
+      s.drv->hold(0.1);
+      s.drv->zeroSensor();
+      const double depth = s.model.insertion_depth;
+      s.drv->moveTo(s.tcpAtGap(depth + 0.0005), 0.02);
+      auto& curve = curves.emplace_back();
+      s.drv->moveTo(s.tcpAtGap(0.0005), 0.015, [&] {
+        curve.emplace_back(depth - s.error().gap, s.axialForce());
+        return false;
+      });
+    }
+    ASSERT_EQ(curves[0].size(), curves[1].size()) << name;
+    double worst_depth = 0.0, worst_force = 0.0;
+    for (size_t i = 0; i < curves[0].size(); ++i) {
+      worst_depth = std::max(worst_depth, std::abs(curves[0][i].first - curves[1][i].first));
+      worst_force = std::max(worst_force, std::abs(curves[0][i].second - curves[1][i].second));
+    }
+    std::printf(
+        "[figures] %s aligned stroke, features vs compound: depth within %.4f mm, axial force within %.3f N over %zu "
+        "cycles\n",
+        name.c_str(), worst_depth * 1e3, worst_force, curves[0].size());
+    EXPECT_LT(worst_depth, 1e-4) << name;
+    EXPECT_LT(worst_force, 1.0) << name;
+  }
+}
+
+// The vacuum tube (6.0 mm in 6.2 mm) pressed sideways at half depth rests with its axis the true
+// radial clearance, 0.1 mm, off the bore's, plus the wall penetration the contact allows. The
+// reference's 32 staves are chords 15 µm inside the circle, rounded by their margins. The feature
+// model's peg-side-on-rim contact (a hole edge sampled against the peg) is softer than its tip
+// contacts (docs/twin.md, "Contact models", limits): the bound here is what it does now.
+TEST(TwinAssemblySideBySide, RoundPegPressedOnItsWallSitsAtTheClearance) {
+  for (const ContactModel model : {ContactModel::Features, ContactModel::Compound}) {
+    TwinConfig cfg;
+    cfg.contact_model = model;
+    AssemblyScene s("vacuum_tube", Eigen::Vector3d::Zero(), cfg);
+    ASSERT_EQ(s.grasp(), core::GripperStatus::StoppedOnObjectClosing);
+    s.drv->hold(0.1);
+    const double depth = s.model.insertion_depth;
+    s.drv->moveTo(s.tcpAtGap(depth + 0.0005), 0.02);
+    s.drv->moveTo(s.tcpAtGap(0.5 * depth), 0.01);
+    // 0.25 mm sideways: the grasp's shear spring presses the tube on the wall with a few newtons.
+    s.drv->moveTo(s.tcpAtGap(0.5 * depth, Eigen::Vector3d(0.00025, 0.0, 0.0)), 0.002);
+    s.drv->hold(0.5);
+    s.cell->resetMaxPenetration();
+    s.drv->hold(0.3);
+    // The tube's axis against the bore's, at the bore's entry and at the tube's tip.
+    const core::PartFeature* tube = s.model.mating.feature("tube");
+    const core::PartFeature* bore = s.model.assembly.feature("bore");
+    ASSERT_TRUE(tube && bore);
+    const Pose T_bore_tube = (s.cell->truePartPose(s.fixed) * bore->T_part_feature).inverse() *
+                             (s.cell->truePartPose(s.moving) * tube->T_part_feature);
+    double worst = 0.0;
+    for (const double z_tube : {tube->entry, tube->entry - 0.5 * depth}) {
+      const Eigen::Vector3d p = T_bore_tube * Eigen::Vector3d(0.0, 0.0, z_tube);
+      worst = std::max(worst, p.head<2>().norm());
+    }
+    const double clearance = 0.5 * (bore->dimensions.at("diameter") - tube->dimensions.at("diameter"));
+    const double force = s.cell->contactNormalForce(s.model.mating.name, s.model.assembly.name);
+    std::printf(
+        "[figures] vacuum tube pressed on its wall (%s): axis %.4f mm off (radial clearance %.4f mm), "
+        "penetration %.4f mm in the steady push, %.2f N on the wall\n",
+        model == ContactModel::Features ? "features" : "compound", worst * 1e3, clearance * 1e3,
+        s.cell->maxPenetrationSinceReset() * 1e3, force);
+    EXPECT_GT(force, 1.0);
+    const double allowed = model == ContactModel::Features ? 6e-5 : 2.5e-5;
+    EXPECT_GT(worst, clearance - 2e-5);
+    EXPECT_LT(worst, clearance + allowed);
+    EXPECT_LT(s.cell->maxPenetrationSinceReset(), allowed);
+  }
+}
+
+// A tilted round peg wedges in two-point contact where the geometry says: the tube tilted by theta
+// touches both sides of the bore once it is about l = (D - d cos theta) / sin theta deep (Whitney's
+// two-point contact; the chamfers and the walls' compliance shift it), the tip on one wall and the
+// bore's rim on the other, their normals opposed. On the reference model: the feature model's rim
+// contact gives way instead (docs/twin.md, "Contact models", limits).
+TEST(TwinAssemblySideBySide, TiltedPegMakesTwoPointContactNearTheGeometricDepth) {
+  const double theta = 1.5 * std::numbers::pi / 180.0;
+  TwinConfig cfg;
+  cfg.contact_model = ContactModel::Compound;
+  AssemblyScene s("vacuum_tube", Eigen::Vector3d::Zero(), cfg);
+  ASSERT_EQ(s.grasp(), core::GripperStatus::StoppedOnObjectClosing);
+  s.drv->hold(0.1);
+  const core::PartFeature* tube = s.model.mating.feature("tube");
+  const core::PartFeature* bore = s.model.assembly.feature("bore");
+  ASSERT_TRUE(tube && bore);
+  const double D = bore->dimensions.at("diameter"), d = tube->dimensions.at("diameter");
+  const double depth = s.model.insertion_depth;
+  // Tilted about world x through the tip centre of the tube as it would sit aligned.
+  auto tilted = [&](double gap) {
+    const Pose aligned = s.tcpAtGap(gap);
+    const Eigen::Vector3d entry = (s.cell->truePartPose(s.fixed) * bore->T_part_feature).translation();
+    const Eigen::Vector3d tip = entry - s.dir_world * (gap - depth);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(theta, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    Pose T = aligned;
+    T.linear() = R * aligned.linear();
+    T.translation() = tip + R * (aligned.translation() - tip);
+    return T;
+  };
+  s.drv->moveTo(tilted(depth + 0.0005), 0.02);
+  double two_point_depth = -1.0, tilt = theta;
+  s.drv->moveTo(tilted(0.0), 0.002, [&] {
+    Eigen::Vector3d first = Eigen::Vector3d::Zero();
+    for (const ContactInfo& c : s.cell->contacts()) {
+      if (c.normal_force_n < 0.05) continue;
+      const Eigen::Vector3d lateral = c.normal_on_b_world - c.normal_on_b_world.dot(s.dir_world) * s.dir_world;
+      if (lateral.norm() < 0.5) continue;
+      if (first.isZero()) {
+        first = lateral.normalized();
+      } else if (first.dot(lateral.normalized()) < -0.9) {
+        two_point_depth = depth - s.error().gap;
+        tilt = s.error().angle;
+        return true;
+      }
+    }
+    return false;
+  });
+  // At the tilt the tube really has then (the grasp's rotational compliance gives a little). The
+  // contacts are the bore's chamfer foot and the tube's chamfer top: l is the axial distance between
+  // them. l changes by 1 / sin(theta), 38 mm per mm of clearance: the depth measures the clearance the
+  // walls really leave, D_eff = d cos(theta) + l sin(theta).
+  const double chamfers = bore->chamfer + tube->chamfer;
+  const double expected = (D - d * std::cos(tilt)) / std::sin(tilt) + chamfers;
+  const double D_eff = d * std::cos(tilt) + (two_point_depth - chamfers) * std::sin(tilt);
+  std::printf(
+      "[figures] tube commanded %.2f deg, tilted %.3f deg: two-point contact at %.3f mm deep (geometry %.3f mm): "
+      "the walls leave %.4f mm of the bore's %.4f mm\n",
+      theta * 180 / std::numbers::pi, tilt * 180 / std::numbers::pi, two_point_depth * 1e3, expected * 1e3, D_eff * 1e3,
+      D * 1e3);
+  ASSERT_GT(two_point_depth, 0.0) << "no two-point contact before full depth";
+  EXPECT_NEAR(D_eff, D, 6e-5);
 }
 
 INSTANTIATE_TEST_SUITE_P(PartLibrary, TwinAssembly,
-                         ::testing::ValuesIn(core::listAssemblies(TWINSERT_ASSETS_DIR "/parts")),
-                         [](const ::testing::TestParamInfo<std::string>& i) { return i.param; });
+                         ::testing::Combine(::testing::ValuesIn(core::listAssemblies(TWINSERT_ASSETS_DIR "/parts")),
+                                            ::testing::Values(ContactModel::Features, ContactModel::Compound)),
+                         [](const ::testing::TestParamInfo<TwinAssembly::ParamType>& i) {
+                           return std::get<0>(i.param) +
+                                  (std::get<1>(i.param) == ContactModel::Features ? "_features" : "_compound");
+                         });
 
 }  // namespace
 }  // namespace twinsert::twin

@@ -10,7 +10,7 @@
 
 #include "twin_test_util.hpp"
 #include "twinsert/twin/part_spec.hpp"
-#include "twinsert/twin/test_parts.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
 
 namespace twinsert::twin {
 namespace {

@@ -25,6 +25,7 @@ int usage(const std::string& why) {
             << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--no-release] "
                "[--trace-csv FILE]\n"
             << "                       [--params-file FILE | --no-params-file] [--hole-offset-mm X,Y]\n"
+            << "                       [--contact-model features|compound]\n"
             << "                       [--param NAME=VALUE ...]   (insertion parameters, e.g. spiral_pitch_m=0.0004)\n"
             << "                       [--error NAME=VALUE ...]   (the sampled error model, e.g. yaw_max_deg=0)\n"
             << "several strategies run on the same seeds and are compared side by side\n"
@@ -35,6 +36,8 @@ int usage(const std::string& why) {
             << "               grasp_offset_max_mm (1), friction_min (0.3), friction_max (0.8)\n"
             << "--no-release takes the ground truth with the part still in the hand (default: the gripper\n"
             << "             opens after a successful insertion and the part settles first)\n"
+            << "--contact-model: the twin's mating contacts from their compounds of convex pieces (the\n"
+            << "                 reference, the default) or from the parts' features (docs/twin.md)\n"
             << "assemblies: square_peg and those under assets/parts\n";
   return 2;
 }
@@ -87,11 +90,22 @@ int main(int argc, char** argv) {
     if (a == "--help" || a == "-h") return usage("runs seeded insertion trials on the twin") == 2 ? 0 : 0;
     if (a.rfind("--", 0) != 0 || i + 1 >= argc) return usage("unexpected argument '" + a + "'");
     if (a != "--assembly" && a != "--strategy" && a != "--trials" && a != "--seed" && a != "--json" &&
-        a != "--threads" && a != "--cell" && a != "--trace-csv" && a != "--params-file" && a != "--hole-offset-mm")
+        a != "--threads" && a != "--cell" && a != "--trace-csv" && a != "--params-file" && a != "--hole-offset-mm" &&
+        a != "--contact-model")
       return usage("unknown option '" + a + "'");
     opt[a] = argv[++i];
   }
   if (!opt.count("--assembly")) return usage("--assembly is required");
+  twin::ContactModel contact_model = twin::TwinConfig{}.contact_model;
+  if (opt.count("--contact-model")) {
+    if (opt["--contact-model"] == "compound") {
+      contact_model = twin::ContactModel::Compound;
+    } else if (opt["--contact-model"] == "features") {
+      contact_model = twin::ContactModel::Features;
+    } else {
+      return usage("--contact-model takes features or compound, not '" + opt["--contact-model"] + "'");
+    }
+  }
   if (error_model.friction_min > error_model.friction_max)
     return usage("--error friction_min (" + std::to_string(error_model.friction_min) + ") exceeds friction_max (" +
                  std::to_string(error_model.friction_max) + ")");
@@ -146,6 +160,7 @@ int main(int argc, char** argv) {
     for (const std::string& strategy : strategies) {
       trials::TrialOptions options;
       options.errors = error_model;
+      options.twin.contact_model = contact_model;
       options.release_before_check = release;
       options.errors.sensor_noise = noise;
       if (opt.count("--hole-offset-mm")) {

@@ -25,6 +25,8 @@ inline PartSpec partSpecFromModel(const core::PartModel& model, bool fixed) {
   p.mass_kg = fixed ? 0.0 : model.mass.mass;
   p.com_part = model.mass.center_of_mass;
   p.inertia_com = model.mass.inertia;
+  p.features = model.features;
+  p.piece_features = model.compound_features;
   return p;
 }
 

@@ -22,6 +22,7 @@
 
 #include "twinsert/core/cell.hpp"
 #include "twinsert/core/cell_interface.hpp"
+#include "twinsert/core/part_model.hpp"
 #include "twinsert/core/shapes.hpp"
 #include "twinsert/twin/ft_sensor_model.hpp"
 #include "twinsert/twin/servo_model.hpp"
@@ -48,7 +49,18 @@ struct ErrorInjection {
   double base_rotation_sigma_rad = 0.0;
 };
 
+// How mating parts touch (docs/twin.md "Contact models").
+enum class ContactModel {
+  // A peg and its hole touch as exact solids through their mating features (feature_contact.cpp);
+  // every other contact of the two parts goes the compound way. Opt-in: its hole-edge contacts
+  // are softer than the reference's (docs/twin.md, limits).
+  Features,
+  // Every piece of every part is a convex hull in a compound (the reference model, the default).
+  Compound,
+};
+
 struct TwinConfig {
+  ContactModel contact_model = ContactModel::Compound;
   double physics_dt_s = 0.001;      // ≥ 1 kHz; must divide the control period
   double control_period_s = 0.008;  // CB3 125 Hz; 0.002 for e-Series 500 Hz
   int solver_iterations = 50;
@@ -92,6 +104,10 @@ struct PartSpec {
   Eigen::Matrix3d inertia_com = Eigen::Matrix3d::Zero();  // about the centre of mass, part axes
   double friction = -1.0;                                 // < 0: TwinConfig::part_friction
   double margin_m = -1.0;                                 // collision margin; ≤ 0: TwinConfig::part_margin_m
+  // Mating features (pegs and holes, part frame) and, per geometry piece, the features it walls.
+  // A part whose features mate with another part's touches it through the feature contact model.
+  std::vector<core::PartFeature> features;
+  std::vector<std::vector<std::string>> piece_features;  // empty, or one entry per geometry piece
 };
 
 struct ContactInfo {

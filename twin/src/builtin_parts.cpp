@@ -1,4 +1,4 @@
-#include "twinsert/twin/test_parts.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
 
 namespace twinsert::twin {
 

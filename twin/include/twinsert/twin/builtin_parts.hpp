@@ -1,5 +1,6 @@
-// Simple parts for twin tests and benchmarks: a box, a square peg with a chamfered tip, and a blind
-// square hole built from box staves (a concave static body as a compound of convex pieces).
+// The built-in parts of the twin: a box, a square peg with a chamfered tip, and a blind square hole
+// built from box staves (a concave static body as a compound of convex pieces). The server's square
+// peg job, the insertion trials and the twin's tests use them.
 #pragma once
 
 #include "twinsert/twin/twin_cell.hpp"
