@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <string>
+#include <utility>
 
 #include "emulated_ur_cell.hpp"
 
@@ -150,7 +151,11 @@ TEST(UrCellFaults, AStalledFtStreamIsNotReadyUntilItFlowsAgain) {
 }
 
 TEST(UrCellFaults, FramesSplitAtEveryByteChangeNothing) {
-  EmulatedUrCell c(emulatorOptions(ur::ControllerGeneration::Cb3));
+  // No cycle may be missed here, so a loaded machine that keeps the PC from answering for a while
+  // must not let a lock-step cycle give up on it (as in the conformance suite).
+  ursim::EmulatorOptions o = emulatorOptions(ur::ControllerGeneration::Cb3);
+  o.lockstep_grace_s = 5.0;
+  EmulatedUrCell c(std::move(o));
   c.startup();
   ASSERT_EQ(c.emulator().control({{"method", "split"}, {"params", {{"on", true}}}})["ok"], true);
   core::Joint6 q = c.read(0).q;
