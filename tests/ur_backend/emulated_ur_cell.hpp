@@ -43,11 +43,21 @@ inline ur::UrCellConfig configFor(const ursim::UrEmulator& emulator) {
   return c;
 }
 
+// UrCell's options against a lock-step emulator. Its controller clock runs as fast as the PC
+// answers, so the FT300 client's reader thread, which a loaded machine can keep off the CPU for tens
+// of milliseconds, may fall 0.2 s of controller time (25 CB3 cycles) behind the frames the emulator
+// sent: allow 1 s (the stall test still sees a stalled stream within 125 cycles).
+inline ur::UrCellOptions lockstepCellOptions() {
+  ur::UrCellOptions o;
+  o.ft_stale_s = 1.0;
+  return o;
+}
+
 // Owns an emulator and a UrCell on it; is a core::Cell itself, so suites written for core::Cell
 // run on it unchanged.
 class EmulatedUrCell final : public core::Cell {
  public:
-  explicit EmulatedUrCell(ursim::EmulatorOptions options, ur::UrCellOptions cell_options = {})
+  explicit EmulatedUrCell(ursim::EmulatorOptions options, ur::UrCellOptions cell_options = lockstepCellOptions())
       : description_(core::loadCell(cellFile())),
         emulator_(std::make_unique<ursim::UrEmulator>(description_, std::move(options))) {
     emulator_->start();

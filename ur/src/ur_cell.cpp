@@ -69,6 +69,7 @@ struct UrCell::Arm {
   std::optional<core::GripperCommand> gripper_pending;
   std::uint64_t gripper_requested = 0, gripper_done = 0;
   double gripper_width_m = 0.0;
+  bool gripper_width_read = false;  // a position has come back: until then the width is not known
   GripperStatus gripper_status = GripperStatus::AtTarget;
   bool ready = false;  // written by the control thread, read by status()
   // A start-up succeeded on the supervisor's side and the control thread has not yet confirmed
@@ -139,7 +140,10 @@ UrCell::UrCell(const core::CellDescription& cell, const UrCellConfig& config, co
         const double t = options_.request_timeout_s;
         auto publish = [&](std::optional<int> obj, std::optional<int> pos) {
           std::lock_guard lock(p->mutex);
-          if (pos) p->gripper_width_m = p->config.gripper_calibration.widthFromCount(*pos);
+          if (pos) {
+            p->gripper_width_m = p->config.gripper_calibration.widthFromCount(*pos);
+            p->gripper_width_read = true;
+          }
           if (obj)
             if (auto s = gripperStatusFromObj(*obj)) p->gripper_status = *s;
         };
@@ -645,6 +649,7 @@ void UrCell::waitForNextCycle() {
     std::lock_guard lock(a.mutex);
     if (why.empty() && !a.gripper_active) why = "the gripper is not activated";
     if (why.empty() && !a.gripper.connected()) why = "gripper not connected";
+    if (why.empty() && !a.gripper_width_read) why = "the gripper's position has not been read yet";
     st.gripper_width_m = a.gripper_width_m;
     st.gripper_status = a.gripper_requested > a.gripper_done ? GripperStatus::Moving : a.gripper_status;
     a.ready = why.empty();

@@ -73,7 +73,8 @@ TYPED_TEST_P(CellInterfaceSuite, ServoTracksASmoothTrajectoryWithinLimits) {
     Joint6 q = q0;
     q[0] += amplitude * s;
     q[5] -= amplitude * s;
-    ASSERT_TRUE(c.write(arm, ArmCommand::servo(q)).ok());
+    const WriteResult w = c.write(arm, ArmCommand::servo(q));
+    ASSERT_TRUE(w.ok()) << "cycle " << i << ": " << w.message;
     c.waitForNextCycle();
     const ArmState st = c.read(arm);
     for (int j = 0; j < 6; ++j) ASSERT_LE(std::abs(st.qd[j]), lim.qd_max[j] * 1.001) << "joint " << j;
@@ -96,7 +97,8 @@ TYPED_TEST_P(CellInterfaceSuite, StopIsHonouredWithinOneCycle) {
   const double speed = 0.3;  // rad/s on the base joint
   for (int i = 0; i < static_cast<int>(0.3 / this->period); ++i) {
     q[0] += speed * this->period;
-    ASSERT_TRUE(c.write(arm, ArmCommand::servo(q)).ok());
+    const WriteResult w = c.write(arm, ArmCommand::servo(q));
+    ASSERT_TRUE(w.ok()) << "cycle " << i << ": " << w.message;
     c.waitForNextCycle();
   }
   const ArmState before = c.read(arm);
