@@ -4,7 +4,8 @@ add_library(twinsert_core
   src/robot_model.cpp
   src/ur_kinematics.cpp
   src/cell.cpp
-  src/part_model.cpp)
+  src/part_model.cpp
+  src/polygon2d.cpp)
 add_library(twinsert::core ALIAS twinsert_core)
 target_include_directories(twinsert_core PUBLIC include)
 target_link_libraries(twinsert_core

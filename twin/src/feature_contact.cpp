@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <utility>
 
+#include "twinsert/core/polygon2d.hpp"
+
 namespace twinsert::twin::detail {
 
 namespace {
@@ -21,33 +23,13 @@ constexpr double kBoxPad = 2e-4;
 // its depth at most e (1 - cos(pi spacing / 2 pi r)) short: under 1 µm for these sizes.
 constexpr double kSampleSpacing = 6e-4;
 
-double cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+using core::cross2;
 
 // Closest point of segment ab to p.
 Eigen::Vector2d closestOnSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
   const Eigen::Vector2d ab = b - a;
   const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-30), 0.0, 1.0);
   return a + t * ab;
-}
-
-// Convex hull (counter-clockwise, no collinear points) by Andrew's monotone chain.
-std::vector<Eigen::Vector2d> convexHull(std::vector<Eigen::Vector2d> pts) {
-  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  if (pts.size() < 3) return pts;
-  std::vector<Eigen::Vector2d> hull(2 * pts.size());
-  size_t k = 0;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    while (k >= 2 && cross2(hull[k - 1] - hull[k - 2], pts[i] - hull[k - 2]) <= 0.0) --k;
-    hull[k++] = pts[i];
-  }
-  for (size_t i = pts.size() - 1, lower = k + 1; i > 0; --i) {
-    while (k >= lower && cross2(hull[k - 1] - hull[k - 2], pts[i - 1] - hull[k - 2]) <= 0.0) --k;
-    hull[k++] = pts[i - 1];
-  }
-  hull.resize(k - 1);
-  return hull;
 }
 
 bool tagged(const std::vector<std::string>& tags, const std::string& name) {
@@ -344,7 +326,9 @@ std::vector<Eigen::Vector2d> tileOf(const PartSpec& spec, const core::PartFeatur
       if (!feature.empty() && (i >= spec.piece_features.size() || !tagged(spec.piece_features[i], feature))) continue;
       for (const auto& p : pieceHullPoints(spec.geometry[i])) pts.push_back((T_feature_part * p).head<2>());
     }
-    return convexHull(std::move(pts));
+    std::vector<Eigen::Vector2d> hull;
+    for (const int i : core::convexHull2d(pts)) hull.push_back(pts[static_cast<size_t>(i)]);
+    return hull;
   };
   std::vector<Eigen::Vector2d> own = hullOfPieces(f.name);
   if (own.size() >= 3) return own;
@@ -438,8 +422,6 @@ std::unique_ptr<FeaturePairModel> makeFeaturePair(const PartSpec& spec_a, const 
 
 namespace {
 
-core::Pose poseOf(const btTransform& t) { return toEigen(t); }
-
 class FeatureContactAlgorithm final : public btActivatingCollisionAlgorithm {
  public:
   FeatureContactAlgorithm(const btCollisionAlgorithmConstructionInfo& ci, const btCollisionObjectWrapper* body0,
@@ -469,8 +451,8 @@ class FeatureContactAlgorithm final : public btActivatingCollisionAlgorithm {
     // against B's walls.
     runCompound(0, wa, wa->getCollisionShape(), wb, model_.b.rest.compound.get(), a_first, info);
     runCompound(1, wa, model_.a.rest.compound.get(), wb, model_.b.walls.compound.get(), a_first, info);
-    const core::Pose T_world_a = poseOf(wa->getWorldTransform());
-    const core::Pose T_world_b = poseOf(wb->getWorldTransform());
+    const core::Pose T_world_a = toEigen(wa->getWorldTransform());
+    const core::Pose T_world_b = toEigen(wb->getWorldTransform());
     // Edges of A's features against B's, then of B's against A's.
     sampleEdges(model_.a, T_world_a, model_.b, T_world_b, !a_first, slots_[0], out);
     sampleEdges(model_.b, T_world_b, model_.a, T_world_a, a_first, slots_[1], out);
