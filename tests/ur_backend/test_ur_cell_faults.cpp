@@ -158,14 +158,27 @@ TEST(UrCellFaults, FramesSplitAtEveryByteChangeNothing) {
   EmulatedUrCell c(std::move(o));
   c.startup();
   ASSERT_EQ(c.emulator().control({{"method", "split"}, {"params", {{"on", true}}}})["ok"], true);
-  core::Joint6 q = c.read(0).q;
-  for (int i = 0; i < 100; ++i) {
+  ASSERT_EQ(c.emulator().control({{"method", "stats.reset"}})["ok"], true);
+  const core::Joint6 q0 = c.read(0).q;
+  core::Joint6 q = q0;
+  constexpr int kCycles = 100;
+  for (int i = 0; i < kCycles; ++i) {
     q[5] += 0.1 * c.controlPeriod();
     ASSERT_TRUE(c.write(0, core::ArmCommand::servo(q)).ok()) << c.ur().status(0).reason;
     c.waitForNextCycle();
   }
   EXPECT_TRUE(ready(c, 0));
-  EXPECT_EQ(c.ur().status(0).missed_packages, 0u);
+  // Every servo message of the PC reached the controller and every cycle had one. (The PC's own
+  // missed-package count is not checked: a lock-step emulator cannot tell a late answer to the last
+  // state from an answer to this one, since reverse messages carry no sequence number, so a PC that
+  // fell a package behind before lock-step began may skip one package, split frames or not.)
+  const Json stats = c.emulator().control({{"method", "stats"}});
+  EXPECT_GE(stats["arms"][0]["messages"].get<int>(), kCycles) << stats.dump();
+  EXPECT_EQ(stats["arms"][0]["missed_cycles"], 0) << stats.dump();
+  // The arm followed the stream it was read back over: it moved and trails its target by a few
+  // cycles at most.
+  const double moved = c.read(0).q[5] - q0[5];
+  EXPECT_NEAR(moved, q[5] - q0[5], 10 * 0.1 * c.controlPeriod()) << moved;
   ASSERT_TRUE(c.write(0, core::ArmCommand::gripperTo(0.03, 0.1, 50.0)).ok());
   ASSERT_TRUE(cycleUntil(
       c, [&] { return c.read(0).gripper_status == core::GripperStatus::AtTarget; }, 1000));
