@@ -1,6 +1,5 @@
 #include "twinsert/server/planning_service.hpp"
 
-
 #include "twinsert/core/part_model.hpp"
 #include "twinsert/server/insert_request.hpp"
 
@@ -121,6 +120,7 @@ Json planResultToJson(const planning::AssemblyPlanResult& r, bool include_steps)
   Json out{{"success", r.success}, {"planning", stats}};
   if (!r.success) {
     out["reason"] = r.failure_reason;
+    out["failure_kind"] = std::string(planning::planFailureName(r.failure));
     return out;
   }
   Json plan = planning::toJson(r.plan);

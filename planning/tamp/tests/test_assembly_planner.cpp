@@ -17,6 +17,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -27,6 +28,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "twinsert/core/cell.hpp"
@@ -532,6 +534,24 @@ TEST(AssemblyPlanner, FailedReorientationIsReported) {
             std::string::npos)
       << r.failure_reason;
   EXPECT_TRUE(r.plan.steps.empty());
+  EXPECT_EQ(planFailureName(r.failure), "no_grasp_sequence") << r.failure_reason;
+}
+
+TEST(AssemblyPlanner, ACancelledOrOverBudgetPlanSaysSo) {
+  const AssemblyPlanRequest req = requestFor(4);
+  AssemblyPlannerOptions opt;
+  const std::atomic<bool> cancel{true};
+  opt.cancel = &cancel;
+  const AssemblyPlanResult c = planner().plan(req, opt);
+  ASSERT_FALSE(c.success);
+  EXPECT_EQ(c.failure, PlanFailure::Cancelled);
+  EXPECT_EQ(c.failure_reason, "planning cancelled");
+  opt.cancel = nullptr;
+  opt.time_budget_s = 1e-4;
+  const AssemblyPlanResult t = planner().plan(req, opt);
+  ASSERT_FALSE(t.success);
+  EXPECT_EQ(planFailureName(t.failure), "out_of_time") << t.failure_reason;
+  EXPECT_NE(t.failure_reason.find("time budget"), std::string::npos) << t.failure_reason;
 }
 
 TEST(AssemblyPlanner, SameSeedGivesIdenticalPlan) {
@@ -543,6 +563,14 @@ TEST(AssemblyPlanner, SameSeedGivesIdenticalPlan) {
   ASSERT_TRUE(a.success) << a.failure_reason;
   ASSERT_TRUE(b.success) << b.failure_reason;
   EXPECT_EQ(toJson(a.plan).dump(), toJson(b.plan).dump());
+  // The diagnostics go to the log callback when one is set, and change nothing.
+  std::vector<std::string> lines;
+  opt.log = [&](std::string_view line) { lines.emplace_back(line); };
+  const AssemblyPlanResult c = planner().plan(req, opt);
+  ASSERT_TRUE(c.success) << c.failure_reason;
+  EXPECT_EQ(toJson(a.plan).dump(), toJson(c.plan).dump());
+  ASSERT_FALSE(lines.empty());
+  EXPECT_EQ(lines.front().rfind("[plan] manifold", 0), 0u) << lines.front();
   // And the table poses themselves are seeded.
   const TablePoses p = sampleTablePoses(planner(), cell(), 4), q = sampleTablePoses(planner(), cell(), 4);
   EXPECT_LT(poseError(p.T_world_mating, q.T_world_mating), 1e-15);
@@ -550,7 +578,8 @@ TEST(AssemblyPlanner, SameSeedGivesIdenticalPlan) {
 }
 
 // Infeasible jobs end with success = false, a reason naming the problem, within the budget.
-void expectInfeasible(const AssemblyPlanRequest& req, const std::string& reason_part, double budget_s = 4.0) {
+void expectInfeasible(const AssemblyPlanRequest& req, const std::string& reason_part, PlanFailure kind,
+                      double budget_s = 4.0) {
   AssemblyPlannerOptions opt;
   opt.time_budget_s = budget_s;
   const auto t0 = std::chrono::steady_clock::now();
@@ -559,6 +588,7 @@ void expectInfeasible(const AssemblyPlanRequest& req, const std::string& reason_
   EXPECT_FALSE(r.success);
   EXPECT_FALSE(r.failure_reason.empty());
   EXPECT_NE(r.failure_reason.find(reason_part), std::string::npos) << r.failure_reason;
+  EXPECT_EQ(planFailureName(r.failure), planFailureName(kind)) << r.failure_reason;
   EXPECT_LE(elapsed, budget_s + opt.rrt.time_budget_s + opt.rrt.simplify_budget_s + 0.5);
   EXPECT_LE(r.stats.total_time_s, elapsed + 1e-6);
 }
@@ -568,7 +598,7 @@ TEST(AssemblyPlanner, UnreachableGoalFails) {
   Pose goal = planner().defaultAssemblyGoal("right");
   goal.translation() = Eigen::Vector3d(2.0, 0.0, 1.2);
   req.T_world_assembly_goal = goal;
-  expectInfeasible(req, "goal");
+  expectInfeasible(req, "goal", PlanFailure::GoalOutOfReach);
 }
 
 TEST(AssemblyPlanner, GoalInsideTorsoOrTableFails) {
@@ -578,7 +608,7 @@ TEST(AssemblyPlanner, GoalInsideTorsoOrTableFails) {
     Pose goal = planner().defaultAssemblyGoal("right");
     goal.translation() = p;
     req.T_world_assembly_goal = goal;
-    expectInfeasible(req, "goal");
+    expectInfeasible(req, "goal", PlanFailure::GoalOutOfReach);
   }
 }
 
@@ -586,7 +616,7 @@ TEST(AssemblyPlanner, PartOutOfReachAtItsInitialPoseFails) {
   {
     AssemblyPlanRequest req = requestFor(1);
     req.T_world_mating_initial.translation() += Eigen::Vector3d(1.5, 0.0, 0.0);  // far beyond the table
-    expectInfeasible(req, "initial");
+    expectInfeasible(req, "initial", PlanFailure::PartOutOfReach);
     AssemblyPlannerOptions opt;
     const AssemblyPlanResult r = planner().plan(req, opt);
     EXPECT_NE(r.failure_reason.find(manifold().mating.name), std::string::npos) << r.failure_reason;
@@ -594,7 +624,7 @@ TEST(AssemblyPlanner, PartOutOfReachAtItsInitialPoseFails) {
   {
     AssemblyPlanRequest req = requestFor(1);
     req.T_world_assembly_initial.translation() += Eigen::Vector3d(0.0, 0.0, -0.6);  // under the table
-    expectInfeasible(req, "initial");
+    expectInfeasible(req, "initial", PlanFailure::PartOutOfReach);
   }
 }
 

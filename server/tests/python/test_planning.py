@@ -96,6 +96,7 @@ class Planning(unittest.TestCase):
                        options={"time_budget_s": 5.0})
             self.assertEqual(e.exception.kind, "infeasible")
             self.assertIn("goal", str(e.exception))
+            self.assertEqual(e.exception.data["failure_kind"], "goal_out_of_reach", e.exception.data)
             with self.assertRaises(TwinsertError) as e:
                 c.plan("manifold", goal={"position": [0.3, 0.0], "quaternion_xyzw": [0, 0, 0, 1]})
             self.assertIn("params.goal.position", str(e.exception))

@@ -44,9 +44,11 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "twinsert/core/cell.hpp"
@@ -98,6 +100,9 @@ struct AssemblyPlannerOptions {
   // check (between graph builds, searches and motions, and inside RRT-connect) and fails with
   // "planning cancelled". Not owned; must outlive the call. rrt.cancel is taken from here.
   const std::atomic<bool>* cancel = nullptr;
+  // Diagnostics, one line per call (graph sizes per build, the placement chains, the handover pairs
+  // that collided when a search found no path); empty: none are made. Called from plan()'s thread.
+  std::function<void(std::string_view line)> log;
 };
 
 // Throws std::invalid_argument naming the first option out of range.
@@ -127,8 +132,23 @@ struct PlanningStats {
   int graph_edges = 0;
 };
 
+// Why a job has no plan, for programs (the message is for people).
+enum class PlanFailure {
+  None,
+  Cancelled,        // AssemblyPlannerOptions::cancel was set
+  OutOfTime,        // the time budget was spent (more time may find a plan)
+  PartOutOfReach,   // no hand takes a part where it lies (no attempt or reorientation can change that)
+  GoalOutOfReach,   // no hand holds a part at its goal in any attempt tried first
+  NoGraspSequence,  // the graphs had no grasp sequence whose motions all plan
+};
+// "none", "cancelled", "out_of_time", "part_out_of_reach", "goal_out_of_reach", "no_grasp_sequence".
+std::string_view planFailureName(PlanFailure failure);
+
 struct AssemblyPlanResult {
   bool success = false;
+  // None on success; else the kind of the first attempt's failure, OutOfTime when the budget ran
+  // out, PartOutOfReach whenever a part cannot be taken where it lies.
+  PlanFailure failure = PlanFailure::None;
   // Empty on success; else why, naming the part and what is missing: "no IK-feasible collision-free
   // grasp of usb_a_mating at its initial pose (40 grasps tried: 31 unreachable, 9 in collision)".
   std::string failure_reason;
