@@ -70,6 +70,10 @@ GraphBuild RegraspGraphBuilder::build() {
   // The initial pose first: when no arm can take the part there, nothing else matters (and it
   // does not change with resampling or with the goal), so the job fails at once.
   buildNodes(0, 1);
+  if (G_.nodes.empty() && addEveryGraspClearAtTheInitialPose()) {
+    initial_counts_ = {0, 0, 0, 0};
+    buildNodes(0, 1);
+  }
   if (G_.nodes.empty()) {
     out.failure = jp_.timeLeft() ? PartFailure::InitialPoseUnreachable : PartFailure::OutOfTime;
     out.failure_reason = initialFailure();
@@ -98,6 +102,28 @@ GraphBuild RegraspGraphBuilder::build() {
   }
   out.graph = std::move(G_);
   return out;
+}
+
+// The graph's grasps are a diverse subset, which may have dropped the only ones that work where the
+// part lies: a part on a face that leaves few grasps clear of the table has them close together,
+// near-copies to the subset (power_plug, table seed 9446: one of 70 left, unreachable; the sampler
+// had found a reachable one). Then every grasp clear of the table there is tried; true when that
+// adds any.
+bool RegraspGraphBuilder::addEveryGraspClearAtTheInitialPose() {
+  const AssemblyPlanner::Impl& I = jp_.impl();
+  std::vector<int> clear =
+      graspsClearOfTable(I.cell.table.T_world_top.inverse() * P_.T_world_initial, D_.grasps, I.gripper, 0.002);
+  std::sort(clear.begin(), clear.end());
+  std::vector<int> missing;
+  std::set_difference(clear.begin(), clear.end(), graph_grasps_.begin(), graph_grasps_.end(),
+                      std::back_inserter(missing));
+  if (missing.empty()) return false;
+  graph_grasps_.insert(graph_grasps_.end(), missing.begin(), missing.end());
+  std::sort(graph_grasps_.begin(), graph_grasps_.end());
+  if (jp_.logging())
+    jp_.log("[plan] " + P_.part_name + " build " + std::to_string(build_) + ": no grasp at the initial pose; " +
+            std::to_string(missing.size()) + " more grasps clear of the table tried there");
+  return true;
 }
 
 void RegraspGraphBuilder::addRandomHandovers() {

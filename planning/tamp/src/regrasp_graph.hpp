@@ -57,6 +57,9 @@ class RegraspGraphBuilder {
   GraphBuild build();
 
  private:
+  // Every grasp clear of the table at the initial pose joins the graph's grasps; false when none is
+  // new.
+  bool addEveryGraspClearAtTheInitialPose();
   void addRandomHandovers();
   void addTablePoses();
   // Stable placement pl with its centre of mass over p on the top at a yaw, 0.5 mm above it.

@@ -523,6 +523,25 @@ TEST(AssemblyPlanner, ReorientsSmallAssemblyPartWhoseTablePoseCannotReachTheGoal
 
 // Without floating poses no hand can take the tube socket from the other (and one hand cannot turn
 // it over on the table): the reorientation is tried and the reason says that it failed too.
+// Power plug, table seed 9446: the mating part lies on a face that leaves few grasps clear of the
+// table, near-copies of each other, and the graph's diverse subset kept one, which no arm reaches
+// (issue 19: the first planning failure of 600 whole jobs on seeds 9401-9450). Every clear grasp is
+// then tried at the initial pose.
+TEST(AssemblyPlanner, APartWithFewGraspsClearOfTheTableIsStillTaken) {
+  const AssemblyPlanner& P = plannerFor("power_plug");
+  AssemblyPlannerOptions opt;
+  opt.seed = 9446;
+  std::vector<std::string> lines;
+  opt.log = [&](std::string_view line) { lines.emplace_back(line); };
+  const AssemblyPlanResult r = P.plan(requestFor(P, 9446), opt);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+  EXPECT_TRUE(std::any_of(lines.begin(), lines.end(), [](const std::string& l) {
+    return l.find("more grasps clear of the table tried there") != std::string::npos;
+  }));
+  const ReplayReport rep = replay(r.plan, requestFor(P, 9446), P.assembly());
+  EXPECT_TRUE(rep.problems.empty()) << joined(rep.problems);
+}
+
 TEST(AssemblyPlanner, FailedReorientationIsReported) {
   const AssemblyPlanner& P = plannerFor("vacuum_tube");
   AssemblyPlannerOptions opt;
