@@ -4,33 +4,9 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
-#include <nlohmann/json.hpp>
-#include <ostream>
 #include <stdexcept>
 
 namespace twinsert::compliance {
-
-const char* phaseName(Phase p) {
-  switch (p) {
-    case Phase::Idle:
-      return "idle";
-    case Phase::LinearSearch:
-      return "linear";
-    case Phase::SpiralSearch:
-      return "spiral";
-    case Phase::Impedance:
-      return "impedance";
-    case Phase::Retract:
-      return "retract";
-    case Phase::Succeeded:
-      return "succeeded";
-    case Phase::Failed:
-      return "failed";
-    case Phase::Stopped:
-      return "stopped";
-  }
-  return "unknown";
-}
 
 const char* strategyName(Strategy s) {
   switch (s) {
@@ -91,6 +67,32 @@ constexpr double kRetractLateralDeadBandN = 2.0;
 // The yield is slower than the retract: faster, the arm's lag carries it past the clearance onto
 // the opposite wall.
 constexpr double kRetractLateralSpeedShare = 0.25;
+// Back at the start: the retract ends once the measured TCP is this close to it, or this long
+// after the command got there (the arm holds where it is).
+constexpr double kRetractArrivalM = 0.0005;
+constexpr double kRetractSettleS = 10.0;
+// The search's running height (the face's tilt, the grasp's compression) follows the measured
+// depth with this time constant; a dip is a sink below it.
+constexpr double kSearchHeightTimeConstantS = 0.3;
+// A search caught on an edge crawls at this share of its pace (friction alone cannot hold it).
+constexpr double kCaughtPaceShare = 0.2;
+// The search's axial admittance keeps its offset within these bounds of the contact height, m
+// (above; below: beyond the find's drop), so a lost contact cannot run the command away.
+constexpr double kPreloadTravelM = 0.002;
+// After a wedge back-off the next one waits until the force has fallen below this share of the
+// back-off force.
+constexpr double kBackoffRearmShare = 0.5;
+// The hop search's face height: each landing on the face moves it this share of the way.
+constexpr double kHopFaceSmoothing = 0.5;
+// Seat detector: no progress is less than this much depth, m, while the push holds at least this
+// share of impedance_push_force_n.
+constexpr double kSeatProgressM = 0.0001;
+constexpr double kSeatPushShare = 0.7;
+// False finds the spiral and the sliding guided search return from.
+constexpr int kMaxResumes = 5;
+// The guided insertion's feed-forward, meeting an obstacle at speed, takes back this many cycles
+// of its speed (the servo lag's worth), once.
+constexpr double kFeedBackoffCycles = 4.0;
 
 }  // namespace
 
@@ -244,18 +246,7 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
     }
   }
 
-  if (phase_ == Phase::SpiralSearch && !hopping()) {
-    // The search's height drifts with the surface's tilt and the preload's grasp compression; a
-    // dip is a sudden sink below that running height.
-    if (std::isnan(spiral_height_)) spiral_height_ = depth;
-    dipped_ = depth - spiral_height_ > params_.spiral_dip_depth_m;
-    if (!dipped_) {
-      spiral_height_ += (depth - spiral_height_) * std::min(1.0, dt_ / 0.3);
-      dip_since_ = -1.0;
-    } else if (dip_since_ < 0.0) {
-      dip_since_ = t;
-    }
-  }
+  if (phase_ == Phase::SpiralSearch && !hopping()) trackSearchHeight(t, depth);
   // Not on lateral wall contact: a wall off the axis twists the tool whatever its yaw.
   if (phase_ == Phase::Impedance || (phase_ == Phase::SpiralSearch && (dipped_ || yaw_slewing_))) {
     // The moment about the TCP: the sensor sits a hand's length up the tool, where a lateral
@@ -281,38 +272,9 @@ core::ArmCommand InsertionController::step(const core::ArmState& s) {
       else
         stepImpedance(t, depth, axial_force, force);
       break;
-    case Phase::Retract: {
-      // Straight back out along the insertion axis first, then across to the start: a part still
-      // in the opening is not dragged sideways against its walls.
-      const double step = params_.retract_speed_mps * dt_;
-      const double back = travel(p_cmd_);
-      if (t - phase_t0_ > retract_bound_s_) {
-        char why[160];
-        std::snprintf(why, sizeof why, "; then the retract did not get back out within %.1f s (arm stopped)",
-                      retract_bound_s_);
-        result_.message += why;
-        result_.reason = AbortReason::RetractTimeout;
-        enter(Phase::Failed, t);
-        break;
-      }
-      if (back > kRetractAxialToleranceM) {
-        p_cmd_ -= v_ * std::min(back, step);
-        // Give way to a wall's push: the force that tripped the abort is relieved, not dragged out.
-        Eigen::Vector3d yield = params_.retract_lateral_admittance_mps_per_n *
-                                deadBand(force - force.dot(v_) * v_, kRetractLateralDeadBandN) * dt_;
-        if (yield.norm() > kRetractLateralSpeedShare * step) yield *= kRetractLateralSpeedShare * step / yield.norm();
-        p_cmd_ += yield;
-        break;
-      }
-      const Eigen::Vector3d to_start = p_start_ - p_cmd_;
-      if (to_start.norm() <= step) {
-        p_cmd_ = p_start_;
-        if ((p - p_start_).norm() < 0.0005 || t - phase_t0_ > 10.0) enter(Phase::Failed, t);
-      } else {
-        p_cmd_ += to_start.normalized() * step;
-      }
+    case Phase::Retract:
+      stepRetract(t, p, force);
       break;
-    }
     default:
       break;
   }
@@ -329,6 +291,51 @@ constexpr int kMaxHopResumes = 30;
 constexpr double kHopSlowZoneM = 0.0003;
 constexpr double kPassReturnSpeed = 0.005;  // m/s, below the spiral's capped path speed
 }  // namespace
+
+void InsertionController::trackSearchHeight(double t, double depth) {
+  // The search's height drifts with the surface's tilt and the preload's grasp compression; a
+  // dip is a sudden sink below that running height.
+  if (std::isnan(spiral_height_)) spiral_height_ = depth;
+  dipped_ = depth - spiral_height_ > params_.spiral_dip_depth_m;
+  if (!dipped_) {
+    spiral_height_ += (depth - spiral_height_) * std::min(1.0, dt_ / kSearchHeightTimeConstantS);
+    dip_since_ = -1.0;
+  } else if (dip_since_ < 0.0) {
+    dip_since_ = t;
+  }
+}
+
+void InsertionController::stepRetract(double t, const Eigen::Vector3d& p, const Eigen::Vector3d& force) {
+  // Straight back out along the insertion axis first, then across to the start: a part still
+  // in the opening is not dragged sideways against its walls.
+  const double step = params_.retract_speed_mps * dt_;
+  const double back = travel(p_cmd_);
+  if (t - phase_t0_ > retract_bound_s_) {
+    char why[160];
+    std::snprintf(why, sizeof why, "; then the retract did not get back out within %.1f s (arm stopped)",
+                  retract_bound_s_);
+    result_.message += why;
+    result_.reason = AbortReason::RetractTimeout;
+    enter(Phase::Failed, t);
+    return;
+  }
+  if (back > kRetractAxialToleranceM) {
+    p_cmd_ -= v_ * std::min(back, step);
+    // Give way to a wall's push: the force that tripped the abort is relieved, not dragged out.
+    Eigen::Vector3d yield = params_.retract_lateral_admittance_mps_per_n *
+                            deadBand(force - force.dot(v_) * v_, kRetractLateralDeadBandN) * dt_;
+    if (yield.norm() > kRetractLateralSpeedShare * step) yield *= kRetractLateralSpeedShare * step / yield.norm();
+    p_cmd_ += yield;
+    return;
+  }
+  const Eigen::Vector3d to_start = p_start_ - p_cmd_;
+  if (to_start.norm() <= step) {
+    p_cmd_ = p_start_;
+    if ((p - p_start_).norm() < kRetractArrivalM || t - phase_t0_ > kRetractSettleS) enter(Phase::Failed, t);
+  } else {
+    p_cmd_ += to_start.normalized() * step;
+  }
+}
 
 void InsertionController::clampLateralOffset(const Eigen::Vector3d& reference) {
   // The admittance may carry the part anywhere inside the search radius (a wall's push is the best
@@ -360,7 +367,7 @@ void InsertionController::backOffIfWedged(double force_norm) {
     spiral_axial_ -= params_.spiral_backoff_m;
     backed_off_ = true;
     ++result_.search_backoffs;
-  } else if (backed_off_ && force_norm < params_.spiral_backoff_force_n * 0.5) {
+  } else if (backed_off_ && force_norm < params_.spiral_backoff_force_n * kBackoffRearmShare) {
     backed_off_ = false;
   }
 }
@@ -376,7 +383,7 @@ bool InsertionController::dipHold(double t) const {
 
 void InsertionController::holdPreload(double axial_force) {
   spiral_axial_ += params_.spiral_admittance_mps_per_n * (params_.spiral_push_force_n - axial_force) * dt_;
-  spiral_axial_ = std::clamp(spiral_axial_, -0.002, params_.hole_found_drop_m + 0.002);
+  spiral_axial_ = std::clamp(spiral_axial_, -kPreloadTravelM, params_.hole_found_drop_m + kPreloadTravelM);
 }
 
 bool InsertionController::glideTowards(const Eigen::Vector3d& target) {
@@ -549,7 +556,8 @@ void InsertionController::stepSpiral(double t, double depth, double axial_force,
                        lateral_force.norm() > std::max(params_.spiral_lateral_dead_band_n, edge_bound);
   // In a dip the reference waits (up to spiral_dip_hold_s) while the chamfer centres the part.
   const bool dip_hold = dipHold(t);
-  if (axial_force >= params_.spiral_release_force_n && !dip_hold) spiral_clock_ += on_edge ? 0.2 * dt_ : dt_;
+  if (axial_force >= params_.spiral_release_force_n && !dip_hold)
+    spiral_clock_ += on_edge ? kCaughtPaceShare * dt_ : dt_;
   while (spiral_clock_ >= step_time(spiral_index_)) {
     spiral_clock_ -= step_time(spiral_index_);
     ++spiral_index_;
@@ -611,7 +619,7 @@ void InsertionController::stepGuidedSearch(double t, const Eigen::Vector3d& p, d
   if (axial_force >= params_.spiral_release_force_n && !dip_hold) {
     // Archimedean spiral r = r0 + p θ / 2π followed at a constant path speed: dθ = ds / sqrt(r² + (p/2π)²).
     const double b = params_.guided_pitch_m / (2.0 * M_PI);
-    const double ds = params_.guided_search_speed_mps * dt_ * (caught ? 0.2 : 1.0);
+    const double ds = params_.guided_search_speed_mps * dt_ * (caught ? kCaughtPaceShare : 1.0);
     const double r = std::max(guided_radius_, params_.spiral_start_radius_m);
     guided_theta_ += ds / std::sqrt(r * r + b * b);
     guided_radius_ = params_.spiral_start_radius_m + b * guided_theta_;
@@ -735,7 +743,7 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
         }
         // The face: follow its height (tilt, grasp), then hop on (a probe that landed on the face
         // is followed by the next probe).
-        hop_face_depth_ += 0.5 * (depth - hop_face_depth_);
+        hop_face_depth_ += kHopFaceSmoothing * (depth - hop_face_depth_);
         hop_face_axial_ = spiral_axial_;
         hop_stage_ = HopStage::Lift;
         if (hop_probing_) startYawProbe();
@@ -752,6 +760,50 @@ void InsertionController::stepHop(double t, const Eigen::Vector3d& p, double dep
     return;
   }
   p_cmd_ = lateral + spiral_lateral_ + v_ * spiral_axial_;
+}
+
+// Held without progress well short of the depth the plan expects, after a search that only looked
+// like a find (the part dipped into a chamfer and stopped on the hole's edge): back to the search
+// where it left off, rather than pushing until the timeout. Only near the surface (within
+// seat_tolerance_m, a chamfer's reach): deeper, the part is in and has met a step of the
+// counterpart, which the impedance law has to push through.
+bool InsertionController::falseFind(double t, double depth) const {
+  if (spiral_ == nullptr || (!guided() && !(params_.spiral_resume_time_s > 0.0))) return false;
+  const double held_s = guided() ? params_.guided_resume_time_s : params_.spiral_resume_time_s;
+  return t - seat_since_ >= held_s &&
+         depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
+         guided_resumes_ < (hopping() ? kMaxHopResumes : kMaxResumes);
+}
+
+bool InsertionController::resumeSearch(double t) {
+  if (guided()) {
+    // The search's axial offset takes over where the insertion left the command: no jump.
+    spiral_axial_ = (p_cmd_ - search_centre_).dot(v_);
+    spiral_lateral_ =
+        p_cmd_ - search_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
+    // A hop search lifts off from here to its lift above the face (not above this dip: a D-sub's
+    // sleeve caught 0.5 mm down its boss was dragged across it) and hops on, first back onto this
+    // spot turned by the yaw probes.
+    hop_stage_ = HopStage::Lift;
+    hop_moved_ = 0.0;
+    if (hopping()) startYawProbe();
+  } else {
+    // The spiral takes over at its current point, its offsets set to where the insertion left the
+    // command (no jump), only where it may go on without one (its admittance offset stays in the
+    // radius); the running height starts again from here.
+    const Eigen::Vector3d ref = spiral_->point(spiral_index_);
+    const double axial = (p_cmd_ - ref).dot(v_);
+    const Eigen::Vector3d lateral = p_cmd_ - ref - axial * v_;
+    if (lateral.norm() > params_.spiral_max_radius_m) return false;
+    spiral_clock_ = 0.0;
+    spiral_axial_ = axial;
+    spiral_lateral_ = lateral;
+    spiral_height_ = std::numeric_limits<double>::quiet_NaN();
+    dip_since_ = -1.0;
+  }
+  ++guided_resumes_;
+  enter(Phase::SpiralSearch, t);
+  return true;
 }
 
 void InsertionController::stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force) {
@@ -773,56 +825,14 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
   }
   const double seat_time = guided() ? params_.guided_seat_time_s : params_.seat_time_s;
   // Seated against the bottom: no progress while the push is held.
-  if (std::abs(depth - seat_depth_) > 0.0001 || axial_force < 0.7 * params_.impedance_push_force_n) {
+  if (std::abs(depth - seat_depth_) > kSeatProgressM || axial_force < kSeatPushShare * params_.impedance_push_force_n) {
     seat_depth_ = depth;
     seat_since_ = t;
   } else if (t - seat_since_ >= seat_time && depth >= goal_.insertion_depth_m - params_.seat_tolerance_m) {
     reachedDepth(t);
     return;
   }
-  // Guided: held without progress well short of the depth the plan expects, after a search
-  // that only looked like a find (the part dipped into a chamfer and stopped on the hole's edge):
-  // back to the search where it left off, rather than pushing until the timeout.
-  // Only near the surface (within seat_tolerance_m, a chamfer's reach): deeper, the part is in
-  // and has met a step of the counterpart, which the impedance law has to push through.
-  if (guided() && spiral_ != nullptr && t - seat_since_ >= params_.guided_resume_time_s &&
-      depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
-      guided_resumes_ < (hopping() ? kMaxHopResumes : 5)) {
-    ++guided_resumes_;
-    // The search's axial offset takes over where the insertion left the command: no jump.
-    spiral_axial_ = (p_cmd_ - search_centre_).dot(v_);
-    spiral_lateral_ =
-        p_cmd_ - search_centre_ - spiral_axial_ * v_ - guided_radius_ * (rodrigues(guided_theta_, v_) * guided_u_);
-    // A hop search lifts off from here to its lift above the face (not above this dip: a D-sub's
-    // sleeve caught 0.5 mm down its boss was dragged across it) and hops on, first back onto this
-    // spot turned by the yaw probes.
-    hop_stage_ = HopStage::Lift;
-    hop_moved_ = 0.0;
-    if (hopping()) startYawProbe();
-    enter(Phase::SpiralSearch, t);
-    return;
-  }
-  if (!guided() && spiral_ != nullptr && params_.spiral_resume_time_s > 0.0 &&
-      t - seat_since_ >= params_.spiral_resume_time_s &&
-      depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
-      guided_resumes_ < 5) {
-    // The spiral takes over at its current point, its offsets set to where the insertion left
-    // the command (no jump); the running height starts again from here.
-    const Eigen::Vector3d ref = spiral_->point(spiral_index_);
-    const double axial = (p_cmd_ - ref).dot(v_);
-    const Eigen::Vector3d lateral = p_cmd_ - ref - axial * v_;
-    // Only where the search may go on without a jump (its admittance offset stays in the radius).
-    if (lateral.norm() <= params_.spiral_max_radius_m) {
-      ++guided_resumes_;
-      spiral_clock_ = 0.0;
-      spiral_axial_ = axial;
-      spiral_lateral_ = lateral;
-      spiral_height_ = std::numeric_limits<double>::quiet_NaN();
-      dip_since_ = -1.0;
-      enter(Phase::SpiralSearch, t);
-      return;
-    }
-  }
+  if (falseFind(t, depth) && resumeSearch(t)) return;
   if (t - phase_t0_ > params_.impedance_timeout_s) {
     abort(AbortReason::Jammed, "impedance phase timed out short of full depth", t);
     return;
@@ -843,7 +853,7 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
     } else if (axial_force > params_.contact_force_n && !guided_feed_backed_off_) {
       // An obstacle met at speed (a step the plan did not expect): take back what the servo lag
       // carried past it, once, and leave the rest to the impedance law.
-      guided_feed_ = std::max(0.0, guided_feed_ - 4.0 * speed * dt_);
+      guided_feed_ = std::max(0.0, guided_feed_ - kFeedBackoffCycles * speed * dt_);
       guided_feed_backed_off_ = true;
     }
   } else {
@@ -857,39 +867,6 @@ void InsertionController::stepImpedance(double t, double depth, double axial_for
     impedance_.reset(next);  // keep the law's history consistent with what was commanded
   }
   p_cmd_ = impedance_origin_ + next + v_ * guided_feed_;
-}
-
-void writeTraceCsv(const std::vector<TraceSample>& trace, std::ostream& out) {
-  out << "t_s,phase,x,y,z,qx,qy,qz,qw,x_cmd,y_cmd,z_cmd,fx,fy,fz,mx,my,mz,fx_world,fy_world,fz_world\n";
-  out.precision(9);
-  for (const TraceSample& s : trace) {
-    out << s.t_s << ',' << phaseName(s.phase);
-    for (int i = 0; i < 3; ++i) out << ',' << s.p_world_tcp[i];
-    for (int i = 0; i < 4; ++i) out << ',' << s.q_world_tcp[i];
-    for (int i = 0; i < 3; ++i) out << ',' << s.p_world_command[i];
-    for (int i = 0; i < 6; ++i) out << ',' << s.wrench_sensor[i];
-    for (int i = 0; i < 3; ++i) out << ',' << s.force_world[i];
-    out << '\n';
-  }
-}
-
-std::string traceToJson(const std::vector<TraceSample>& trace) {
-  nlohmann::json t = nlohmann::json::array(), phase = nlohmann::json::array(), p = nlohmann::json::array(),
-                 q = nlohmann::json::array(), cmd = nlohmann::json::array(), w = nlohmann::json::array(),
-                 f = nlohmann::json::array();
-  for (const TraceSample& s : trace) {
-    t.push_back(s.t_s);
-    phase.push_back(phaseName(s.phase));
-    p.push_back({s.p_world_tcp.x(), s.p_world_tcp.y(), s.p_world_tcp.z()});
-    q.push_back({s.q_world_tcp[0], s.q_world_tcp[1], s.q_world_tcp[2], s.q_world_tcp[3]});
-    cmd.push_back({s.p_world_command.x(), s.p_world_command.y(), s.p_world_command.z()});
-    w.push_back(std::vector<double>(s.wrench_sensor.data(), s.wrench_sensor.data() + 6));
-    f.push_back({s.force_world.x(), s.force_world.y(), s.force_world.z()});
-  }
-  return nlohmann::json{{"t_s", t},         {"phase", phase},         {"p_world_tcp", p},
-                        {"q_world_tcp", q}, {"p_world_command", cmd}, {"wrench_sensor", w},
-                        {"force_world", f}}
-      .dump();
 }
 
 }  // namespace twinsert::compliance

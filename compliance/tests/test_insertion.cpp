@@ -308,15 +308,14 @@ TEST(Insertion, TraceExportsEveryCycle) {
   c.start(arm.state());
   for (int i = 0; i < 25; ++i) arm.apply(c.step(arm.state()));
   ASSERT_EQ(c.trace().size(), 25u);
-  std::ostringstream csv;
-  writeTraceCsv(c.trace(), csv);
-  const std::string text = csv.str();
-  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 26);
-  EXPECT_EQ(text.rfind("t_s,phase,x,y,z", 0), 0u);
-  const auto json = nlohmann::json::parse(traceToJson(c.trace()));
-  EXPECT_EQ(json["t_s"].size(), 25u);
-  EXPECT_EQ(json["phase"][0], "linear");
-  EXPECT_NEAR(json["t_s"][24].get<double>(), 24 * ScriptedArm::kPeriod, 1e-12);
+  EXPECT_EQ(c.trace().front().phase, Phase::LinearSearch);
+  EXPECT_NEAR(c.trace()[24].t_s, 24 * ScriptedArm::kPeriod, 1e-12);
+  // Every sample survives its wire form exactly.
+  for (const TraceSample& s : c.trace()) {
+    const TraceSample back = traceSampleFromJson(nlohmann::json::parse(traceSampleToJson(s).dump()));
+    EXPECT_EQ(back.t_s, s.t_s);
+    EXPECT_EQ(back.p_world_command, s.p_world_command);
+  }
 }
 
 TEST(InsertionGuided, FindsAnOffsetHoleAndInsertsToFullDepthFasterThanThePaper) {

@@ -89,7 +89,7 @@ void registerJobMethods(Server::Impl& server) {
     const auto limit = static_cast<std::size_t>(p.optionalInteger("limit", 1, 10000).value_or(1000));
     server.jobs->ensureTrace(job);
     Json samples = Json::array();
-    for (const auto& s : job->traceSlice(offset, limit)) samples.push_back(traceSampleToJson(s));
+    for (const auto& s : job->traceSlice(offset, limit)) samples.push_back(compliance::traceSampleToJson(s));
     const std::size_t total = job->traceSize();
     return Json{{"id", job->id()},
                 {"offset", offset},

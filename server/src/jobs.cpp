@@ -140,45 +140,6 @@ void Job::setLoadedTrace(std::vector<compliance::TraceSample> trace, bool loaded
 
 namespace {
 
-const char* kPhases[] = {"idle", "linear", "spiral", "impedance", "retract", "succeeded", "failed", "stopped"};
-
-template <int N>
-Eigen::Matrix<double, N, 1> readVec(const Json& j) {
-  Eigen::Matrix<double, N, 1> v;
-  if (!j.is_array() || j.size() != N) throw std::runtime_error("trace vector of wrong size");
-  for (int i = 0; i < N; ++i) v[i] = j[static_cast<std::size_t>(i)].get<double>();
-  return v;
-}
-
-}  // namespace
-
-Json traceSampleToJson(const compliance::TraceSample& s) {
-  return Json{{"t", s.t_s},
-              {"phase", compliance::phaseName(s.phase)},
-              {"p", vec(s.p_world_tcp)},
-              {"q", vec(s.q_world_tcp)},
-              {"p_cmd", vec(s.p_world_command)},
-              {"wrench", vec(s.wrench_sensor)},
-              {"force_world", vec(s.force_world)}};
-}
-
-compliance::TraceSample traceSampleFromJson(const Json& j) {
-  compliance::TraceSample s{};  // every field is set below
-  s.t_s = j.at("t").get<double>();
-  const std::string phase = j.at("phase").get<std::string>();
-  s.phase = compliance::Phase::Idle;
-  for (int i = 0; i < 8; ++i)
-    if (phase == kPhases[i]) s.phase = static_cast<compliance::Phase>(i);
-  s.p_world_tcp = readVec<3>(j.at("p"));
-  s.q_world_tcp = readVec<4>(j.at("q"));
-  s.p_world_command = readVec<3>(j.at("p_cmd"));
-  s.wrench_sensor = readVec<6>(j.at("wrench"));
-  s.force_world = readVec<3>(j.at("force_world"));
-  return s;
-}
-
-namespace {
-
 std::uint64_t countTraceSamples(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   std::string line;
@@ -382,7 +343,7 @@ void JobStore::journalTrace(const std::shared_ptr<Job>& job) {
   journal_->appendTrace(job->id(), Json{{"v", 2}, {"job", job->id()}}.dump(), [job, from, to] {
     std::string out;
     for (const auto& s : job->traceSlice(from, to - from)) {
-      out += traceSampleToJson(s).dump();
+      out += compliance::traceSampleToJson(s).dump();
       out += '\n';
     }
     return out;
@@ -450,7 +411,7 @@ void JobStore::ensureTrace(const std::shared_ptr<Job>& job) {
     }
     auto parsed = protocol::parseJson(line);
     try {
-      if (parsed.value) samples.push_back(traceSampleFromJson(*parsed.value));
+      if (parsed.value) samples.push_back(compliance::traceSampleFromJson(*parsed.value));
     } catch (const std::exception& e) {
       log_.warn("trace_line_skipped", "job", job->id(), "why", e.what());
     }

@@ -14,4 +14,10 @@ if(TWINSERT_BUILD_TESTS)
                                                        nlohmann_json::nlohmann_json)
   target_compile_definitions(insertion_trials_tests PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}")
   gtest_discover_tests(insertion_trials_tests DISCOVERY_TIMEOUT 60)
+  find_package(Python3 COMPONENTS Interpreter REQUIRED)
+  # compare_trials.py, and the trace CSV read back by the Python client's plot tool.
+  add_test(NAME trials_python
+           COMMAND ${Python3_EXECUTABLE} -m unittest discover -s ${CMAKE_CURRENT_SOURCE_DIR}/tests -p "test_*.py" -v)
+  set_tests_properties(trials_python PROPERTIES TIMEOUT 300
+    ENVIRONMENT "TWINSERT_TRIALS=$<TARGET_FILE:twinsert-trials>;PYTHONPATH=${CMAKE_SOURCE_DIR}/clients/python")
 endif()

@@ -98,10 +98,10 @@ def samples_from_csv(path):
     with open(path, newline="", encoding="utf-8") as f:
         for row in csv.DictReader(f):
             samples.append({
-                "t": float(row["t_s"]),
+                "t": float(row["t"]),
                 "phase": row["phase"],
-                "p": [float(row["x"]), float(row["y"]), float(row["z"])],
-                "force_world": [float(row["fx_world"]), float(row["fy_world"]), float(row["fz_world"])],
+                "p": [float(row["p_x"]), float(row["p_y"]), float(row["p_z"])],
+                "force_world": [float(row["force_world_x"]), float(row["force_world_y"]), float(row["force_world_z"])],
             })
     return samples
 

@@ -5,13 +5,13 @@
 #pragma once
 
 #include <array>
-#include <iosfwd>
 #include <limits>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "twinsert/compliance/search_math.hpp"
+#include "twinsert/compliance/trace.hpp"
 #include "twinsert/core/cell_interface.hpp"
 #include "twinsert/core/ur_kinematics.hpp"
 
@@ -192,7 +192,6 @@ struct InsertionGoal {
   double depth_tolerance_m = 0.0005;
 };
 
-enum class Phase { Idle, LinearSearch, SpiralSearch, Impedance, Retract, Succeeded, Failed, Stopped };
 enum class AbortReason {
   None,
   ForceLimit,      // |F| beyond force_limit_n
@@ -207,18 +206,7 @@ enum class AbortReason {
   RetractTimeout,  // after another abort, the retract did not get back out within its bound
 };
 
-const char* phaseName(Phase p);
 const char* abortReasonName(AbortReason r);
-
-struct TraceSample {
-  double t_s;  // since the start of the insertion
-  Phase phase;
-  Eigen::Vector3d p_world_tcp;      // measured
-  Eigen::Vector4d q_world_tcp;      // measured orientation, x y z w
-  Eigen::Vector3d p_world_command;  // commanded TCP position
-  core::Vector6d wrench_sensor;     // as read
-  Eigen::Vector3d force_world;      // force part, rotated into the world frame
-};
 
 struct InsertionResult {
   bool finished = false;
@@ -272,6 +260,14 @@ class InsertionController {
   void stepGuidedSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force,
                         const Eigen::Vector3d& force);
   void stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force);
+  // Straight back out along the axis, then across to the start; bounded by retract_bound_s_.
+  void stepRetract(double t, const Eigen::Vector3d& p, const Eigen::Vector3d& force);
+  // The sliding search's running height and its dips (dipped_, dip_since_).
+  void trackSearchHeight(double t, double depth);
+  // The insertion stalled near the surface after a find that was not one (see the source).
+  bool falseFind(double t, double depth) const;
+  // Back to the search where it left off; false when the spiral cannot take over without a jump.
+  bool resumeSearch(double t);
   // In: ease the push first when ease_time_s > 0, else succeed now.
   void reachedDepth(double t);
   void stepEase(double t, double axial_force);
@@ -353,7 +349,7 @@ class InsertionController {
   double guided_theta_ = 0.0, guided_radius_ = 0.0;
   double guided_feed_ = 0.0;  // guided insertion: feed-forward travel along v since the phase began
   bool guided_feed_backed_off_ = false;
-  int guided_resumes_ = 0;  // returns from the insertion to the search (false finds)
+  int guided_resumes_ = 0;  // returns from the insertion to the search (false finds), both strategies
   Eigen::Vector3d search_centre_ = Eigen::Vector3d::Zero(), guided_u_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d spiral_lateral_ = Eigen::Vector3d::Zero();  // admittance offset in the plane
   double seat_depth_ = 0.0, seat_since_ = 0.0;
@@ -362,9 +358,5 @@ class InsertionController {
   InsertionResult result_;
   std::vector<TraceSample> trace_;
 };
-
-// Trace export: CSV with a header row, and JSON (an object of column arrays).
-void writeTraceCsv(const std::vector<TraceSample>& trace, std::ostream& out);
-std::string traceToJson(const std::vector<TraceSample>& trace);
 
 }  // namespace twinsert::compliance

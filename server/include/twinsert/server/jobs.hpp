@@ -181,8 +181,4 @@ class JobStore {
   std::map<std::string, std::vector<std::function<void()>>> waiters_;
 };
 
-// Wire form of trace samples.
-Json traceSampleToJson(const compliance::TraceSample& s);
-compliance::TraceSample traceSampleFromJson(const Json& j);
-
 }  // namespace twinsert::server
