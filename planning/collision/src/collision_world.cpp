@@ -686,13 +686,18 @@ struct CollisionWorld::Impl {
   }
 
   // Index into candidates of a colliding pair, -1 if none.
-  int firstCollision(double clearance = 0.0) {
+  // The first checked pair in collision, or with clearance > 0 closer than that; with arm >= 0 the
+  // clearance applies to the pairs with an object that moves with that arm only, and the others
+  // count at contact (they stand still while that arm moves). -1: none.
+  int firstCollision(double clearance = 0.0, int arm = -1) {
     prepare();
     const size_t n = candidates.size();
     size_t i = last_hit < n ? last_hit : 0;
+    auto movesWith = [arm](const Object& o) { return o.moves && o.arm == arm; };
     for (size_t k = 0; k < n; ++k) {
       const CandidatePair& c = candidates[i];
-      if (objectsOverlap(objects[c.a], objects[c.b], clearance)) {
+      const double pad = arm < 0 || movesWith(objects[c.a]) || movesWith(objects[c.b]) ? clearance : 0.0;
+      if (objectsOverlap(objects[c.a], objects[c.b], pad)) {
         last_hit = i;
         return static_cast<int>(i);
       }
@@ -1081,6 +1086,13 @@ bool CollisionWorld::inCollision(double clearance_m) {
   return impl_->firstCollision(clearance_m) >= 0;
 }
 
+bool CollisionWorld::armInCollision(std::string_view arm, double clearance_m) {
+  if (!(clearance_m >= 0.0) || !std::isfinite(clearance_m))
+    throw std::invalid_argument("CollisionWorld: clearance " + std::to_string(clearance_m) +
+                                " must be >= 0 and finite");
+  return impl_->firstCollision(clearance_m, impl_->armIndex(arm)) >= 0;
+}
+
 std::vector<CollisionPair> CollisionWorld::collidingPairs() {
   Impl& w = *impl_;
   w.prepare();
@@ -1165,7 +1177,7 @@ SegmentCheckResult CollisionWorld::checkArmSegment(std::string_view arm, const c
     const core::Joint6 q = q_from + t * delta;
     w.setArmModelVector(a, q.data(), nullptr);
     ++result.states_checked;
-    const int hit = w.firstCollision(clearance_m);
+    const int hit = w.firstCollision(clearance_m, w.armIndex(arm));
     if (hit >= 0) {
       result.collision_free = false;
       result.first_collision_fraction = t;

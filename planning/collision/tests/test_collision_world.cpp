@@ -162,6 +162,43 @@ TEST(CollisionWorld, GripperBelowTableTopHitsTable) {
   EXPECT_TRUE(hasPair(pairs, "left/right_finger_link", "table"));
 }
 
+// A motion's clearance is the moving arm's: the other arm standing 5 mm over the table does not
+// make every state of the first invalid (it did: RRT-connect's start tree could not be
+// initialised, and the motion failed).
+TEST(CollisionWorld, AnArmsClearanceIgnoresWhatStandsStillWithoutIt) {
+  CollisionWorld world(cell());
+  const double top = cell().table.topHeight();
+  // Down in 1 mm steps until the right hand is within 6 mm of the table, not touching it.
+  DistanceResult right;
+  for (double h = 0.05; h > 0.0; h -= 0.001) {
+    world.setArmJoints("right", solveTcp("right", poseAt({0.35, -0.2, top + h}, approachDown())));
+    right = world.armClearance("right", 0.05);
+    if (right.found && right.distance < 0.006) break;
+  }
+  ASSERT_TRUE(right.found);
+  ASSERT_LT(right.distance, 0.006);
+  ASSERT_FALSE(world.inCollision());
+  world.setArmJoints("left", cell().arm("left").home_q);
+  const DistanceResult left = world.armClearance("left", 0.05);
+  const double left_distance = left.found ? left.distance : 0.05;
+  ASSERT_GT(left_distance, right.distance + 0.002);
+  // A clearance the left arm has and the right arm lacks.
+  const double c = 0.5 * (left_distance + right.distance);
+  EXPECT_TRUE(world.inCollision(c));              // every pair at the clearance
+  EXPECT_TRUE(world.armInCollision("right", c));  // the arm near the table
+  EXPECT_FALSE(world.armInCollision("left", c));  // the other arm, free
+  const Joint6 home = cell().arm("left").home_q, q_right = world.armJoints("right");
+  EXPECT_TRUE(world.checkArmSegment("left", home, home, 0.01, c).collision_free);
+  EXPECT_FALSE(world.checkArmSegment("right", q_right, q_right, 0.01, c).collision_free);
+  // In contact, every pair counts whatever the arm.
+  world.setArmJoints("right", solveTcp("right", poseAt({0.35, -0.2, top - 0.01}, approachDown())));
+  ASSERT_TRUE(world.inCollision());
+  EXPECT_TRUE(world.armInCollision("left", 0.0));
+  EXPECT_TRUE(world.armInCollision("left", c));
+  EXPECT_THROW((void)world.armInCollision("middle", 0.01), std::invalid_argument);
+  EXPECT_THROW((void)world.armInCollision("left", -1.0), std::invalid_argument);
+}
+
 TEST(CollisionWorld, AttachedPartMovesWithGripperAndCollidesWhereItIsCarried) {
   CollisionWorld world(cell());
   const double top = cell().table.topHeight();

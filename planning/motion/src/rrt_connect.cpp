@@ -77,7 +77,7 @@ class ArmValidityChecker : public ob::StateValidityChecker {
   bool isValid(const ob::State* state) const override {
     const double* v = state->as<ob::RealVectorStateSpace::StateType>()->values;
     world_->setArmJoints(arm_, core::Joint6(v[0], v[1], v[2], v[3], v[4], v[5]));
-    return !world_->inCollision(clearance_);
+    return !world_->armInCollision(arm_, clearance_);
   }
 
  private:
@@ -129,7 +129,7 @@ class MaxNormMotionValidator : public ob::MotionValidator {
   }
   bool valid(const core::Joint6& q) const {
     world_->setArmJoints(arm_, q);
-    return !world_->inCollision(clearance_);
+    return !world_->armInCollision(arm_, clearance_);
   }
   CollisionWorld* world_;
   std::string arm_;

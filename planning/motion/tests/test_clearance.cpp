@@ -120,6 +120,31 @@ TEST(PlanArmMotion, KeepsTheRequestedClearanceAroundAnObstacle) {
   EXPECT_EQ(validateJointPath(s.world, "left", b.path, leftLimits()), "");
 }
 
+// The clearance belongs to the moving arm: the other arm parked 3 mm over the table (a hand
+// holding a part at staging, in the planner) is no reason to fail. Before, every state of the
+// left arm was invalid at the clearance and OMPL reported "Motion planning start tree could not be
+// initialized" (rj45 table seeds 9441-9446).
+TEST(PlanArmMotion, TheOtherArmStandingCloseToTheTableDoesNotBlockTheMotion) {
+  WallScene s;
+  const double top = cell().table.topHeight();
+  DistanceResult right;
+  for (double h = 0.05; h > 0.0; h -= 0.001) {
+    s.world.setArmJoints("right", test::solveTcp("right", poseAt({0.35, -0.25, top + h}, test::approachDown())));
+    right = s.world.armClearance("right", 0.05);
+    if (right.found && right.distance < 0.004) break;
+  }
+  ASSERT_TRUE(right.found);
+  ASSERT_LT(right.distance, 0.004);
+  ASSERT_FALSE(s.world.inCollision());
+  RrtConnectOptions kept;
+  kept.seed = 5;
+  kept.clearance_m = 0.01;
+  const MotionPlanResult r = planArmMotion(s.world, "left", s.start, s.goal, leftLimits(), kept);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+  EXPECT_GT(r.certified_clearance_m, 0.001);
+  EXPECT_GE(sampledClearance(s.world, r.path), r.certified_clearance_m);
+}
+
 TEST(PlanArmMotion, ClearanceIsCappedByWhatTheEndpointsHave) {
   WallScene s;
   // The table is a few centimetres below both ends: asking for 50 mm keeps half of what they have.

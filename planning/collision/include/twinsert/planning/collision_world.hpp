@@ -145,6 +145,11 @@ class CollisionWorld {
   // Any checked pair in collision (shapes overlapping), or with clearance_m > 0 (m) closer than
   // that; stops at the first one found. Throws std::invalid_argument for a negative clearance.
   bool inCollision(double clearance_m = 0.0);
+  // The same for a motion of `arm`: any checked pair in collision, and the pairs with an object
+  // that moves with `arm` (its moving links, the parts it holds) closer than clearance_m (m); the
+  // other pairs stand still while it moves, so a clearance that they lack does not make its states
+  // invalid. Throws std::invalid_argument for an unknown arm or a negative clearance.
+  bool armInCollision(std::string_view arm, double clearance_m);
   // Every checked pair in collision, each object pair once.
   std::vector<CollisionPair> collidingPairs();
   // The checked pair at the smallest signed distance, if any is below max_distance (m, > 0).
@@ -165,8 +170,8 @@ class CollisionWorld {
   // Moves one arm from q_from to q_to along the straight joint-space line, the other arm and the
   // parts as they are now, checking states no further apart than max_joint_step (rad, > 0, on
   // every joint) including both ends, in order from q_from. Reports the first state in collision
-  // (closer than clearance_m, m, when that is > 0). The arm returns to its configuration from
-  // before the call.
+  // (with clearance_m > 0, m: the arm's objects closer than that to anything, as armInCollision).
+  // The arm returns to its configuration from before the call.
   SegmentCheckResult checkArmSegment(std::string_view arm, const core::Joint6& q_from, const core::Joint6& q_to,
                                      double max_joint_step, double clearance_m = 0.0);
 
