@@ -279,6 +279,9 @@ struct Object {
   Pose T_tcp_part = Pose::Identity();  // attached parts
 };
 
+// Moves with `arm` (index): one of its moving links, or a part it holds.
+bool movesWithArm(const Object& o, int arm) { return o.moves && o.arm == arm; }
+
 void computeObjectBounds(Object& o) {
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector3d hi = -lo;
@@ -693,10 +696,10 @@ struct CollisionWorld::Impl {
     prepare();
     const size_t n = candidates.size();
     size_t i = last_hit < n ? last_hit : 0;
-    auto movesWith = [arm](const Object& o) { return o.moves && o.arm == arm; };
     for (size_t k = 0; k < n; ++k) {
       const CandidatePair& c = candidates[i];
-      const double pad = arm < 0 || movesWith(objects[c.a]) || movesWith(objects[c.b]) ? clearance : 0.0;
+      const double pad =
+          arm < 0 || movesWithArm(objects[c.a], arm) || movesWithArm(objects[c.b], arm) ? clearance : 0.0;
       if (objectsOverlap(objects[c.a], objects[c.b], pad)) {
         last_hit = i;
         return static_cast<int>(i);
@@ -713,14 +716,13 @@ struct CollisionWorld::Impl {
       throw std::invalid_argument("CollisionWorld: max_distance " + std::to_string(max_distance) +
                                   " must be positive and finite");
     prepare();
-    auto movesWith = [arm](const Object& o) { return o.moves && o.arm == arm; };
     double best = max_distance;
     int best_pair = -1;
     Eigen::Vector3d best_a, best_b;
     for (size_t i = 0; i < candidates.size(); ++i) {
       const Object& a = objects[candidates[i].a];
       const Object& b = objects[candidates[i].b];
-      if (arm >= 0 && !movesWith(a) && !movesWith(b)) continue;
+      if (arm >= 0 && !movesWithArm(a, arm) && !movesWithArm(b, arm)) continue;
       // Negative distances (penetration) are never pruned: pad stays at least zero.
       if (boxesApart(a.box, b.box, std::max(best, 0.0), false)) continue;
       for (const auto& pa : a.pieces) {

@@ -26,16 +26,24 @@ std::vector<int> clearOfTable(const AssemblyPlanner::Impl& I, const PartData& D,
   return graspsClearOfTable(I.cell.table.T_world_top.inverse() * T_world_part, D.grasps, I.gripper, 0.002);
 }
 
+// `part` with the graph's grasps for a part lying at T_world_initial that `arm` ends holding at
+// T_world_goal.
+PartData withGraphGrasps(const JobPlanner& jp, const PartData& part, const Pose& T_world_initial,
+                         const Pose& T_world_goal, int arm) {
+  const AssemblyPlannerOptions& o = jp.options();
+  PartData data = part;
+  data.graph_grasps = graphGrasps(data.grasps, data.placements, clearOfTable(jp.impl(), data, T_world_initial),
+                                  jp.reachingGrasps(data, T_world_goal, arm), o.graph_grasps, o.max_placements);
+  return data;
+}
+
 }  // namespace
 
 PartProblem matingProblem(const JobPlanner& jp, const AttemptFrames& f, const Pose& T_world_mating_initial,
                           const Pose& T_world_assembly, const ArmRest& rest, bool perpendicular, std::uint64_t salt,
                           PartData& data) {
   const AssemblyPlanner::Impl& I = jp.impl();
-  const AssemblyPlannerOptions& o = jp.options();
-  data = I.mating;
-  data.graph_grasps = graphGrasps(data.grasps, data.placements, clearOfTable(I, data, T_world_mating_initial),
-                                  jp.reachingGrasps(data, f.T_staging, f.mating_arm), o.graph_grasps, o.max_placements);
+  data = withGraphGrasps(jp, I.mating, T_world_mating_initial, f.T_staging, f.mating_arm);
   data.graph_grasps = withAxial(std::move(data.graph_grasps), data.axial_grasps);
   PartProblem M;
   M.mating = true;
@@ -61,9 +69,7 @@ PartProblem assemblyProblem(const JobPlanner& jp, const AttemptFrames& f, const 
   const AssemblyPlanner::Impl& I = jp.impl();
   const AssemblyPlannerOptions& o = jp.options();
   const int assembly_arm = 1 - f.mating_arm;
-  data = I.assembly_part;
-  data.graph_grasps = graphGrasps(data.grasps, data.placements, clearOfTable(I, data, T_world_assembly),
-                                  jp.reachingGrasps(data, f.T_goal, assembly_arm), o.graph_grasps, o.max_placements);
+  data = withGraphGrasps(jp, I.assembly_part, T_world_assembly, f.T_goal, assembly_arm);
   PartProblem A;
   A.mating = false;
   A.part_name = I.assembly.assembly.name;

@@ -82,7 +82,7 @@ GraphBuild RegraspGraphBuilder::build() {
   buildNodes(1);
   if (!D_.placements.empty()) addPlacementChains();
   const int directed = jp_.options().handover_poses > 0 ? std::max(1, jp_.options().handover_poses / 2) : 0;
-  if (P_.handover && directed > 0) addDirectedHandovers();
+  if (P_.handover && directed > 0) addDirectedHandovers(directed);
   G_.index();
   jp_.stats().graph_time_s += secondsSince(t0);
   jp_.stats().graph_nodes += static_cast<int>(G_.nodes.size());
@@ -277,10 +277,9 @@ void RegraspGraphBuilder::addPlacementChains() {
 // the goal hand ends with (closing axes perpendicular when that is required), the part turned so
 // that each hand comes in from its own side (approach axes along the line between the arms'
 // bases), at a random roll about that line.
-void RegraspGraphBuilder::addDirectedHandovers() {
+void RegraspGraphBuilder::addDirectedHandovers(int directed) {
   const AssemblyPlannerOptions& o = jp_.options();
   const AssemblyPlanner::Impl& I = jp_.impl();
-  const int directed = std::max(1, o.handover_poses / 2);
   std::vector<std::pair<int, int>> givers, takers;  // (grasp, arm)
   for (const Node& n : G_.nodes) {
     if (n.pose == 0) givers.push_back({n.grasp, n.arm});

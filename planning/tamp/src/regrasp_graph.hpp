@@ -68,7 +68,8 @@ class RegraspGraphBuilder {
   // of the table (-1: the part's only arm, or either), away from the other part on the table.
   int addPlacementPoses(int pl, int positions, int arm_side, PoseKind kind = PoseKind::Placement);
   void addPlacementChains();
-  void addDirectedHandovers();
+  // Up to `directed` handover poses made for a giver-taker grasp pair.
+  void addDirectedHandovers(int directed);
   // Checks every arm-grasp pair at poses [first_pose, end_pose) (-1: to the last) into nodes.
   void buildNodes(int first_pose, int end_pose = -1);
   std::optional<Node> tableNode(int pose, int grasp, int arm, bool& reachable);
