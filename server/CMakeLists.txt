@@ -1,7 +1,9 @@
 # server/: the twinsert TCP server (JSON-RPC over JSON lines), its job store and journal, the
 # control-loop thread and backend selection. docs/protocol.md describes the wire protocol.
 find_package(Threads REQUIRED)
-find_path(ASIO_INCLUDE_DIR asio.hpp REQUIRED)  # standalone asio (libasio-dev), header only
+# Boost.Asio and Boost.Beast (libboost1.74-dev, header only): one io_context serves the JSON-lines
+# port and the viewer's HTTP/WebSocket port.
+find_package(Boost 1.74 REQUIRED)
 
 add_library(twinsert_server
   src/address.cpp
@@ -9,6 +11,8 @@ add_library(twinsert_server
   src/backend.cpp
   src/cell_methods.cpp
   src/control_loop.cpp
+  src/http_routes.cpp
+  src/http_server.cpp
   src/insert_request.cpp
   src/job_methods.cpp
   src/jobs.cpp
@@ -25,12 +29,12 @@ add_library(twinsert_server
   src/ur_backend.cpp)
 add_library(twinsert::server ALIAS twinsert_server)
 target_include_directories(twinsert_server PUBLIC include)
-target_include_directories(twinsert_server SYSTEM PUBLIC ${ASIO_INCLUDE_DIR})
 target_compile_definitions(twinsert_server
-  PUBLIC ASIO_STANDALONE ASIO_NO_DEPRECATED
-  PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}" TWINSERT_VERSION="${PROJECT_VERSION}")
+  PUBLIC BOOST_ASIO_NO_DEPRECATED
+  PRIVATE TWINSERT_ASSETS_DIR="${TWINSERT_ASSETS_DIR}" TWINSERT_VIEWER_DIR="${PROJECT_SOURCE_DIR}/viewer"
+          TWINSERT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(twinsert_server
-  PUBLIC twinsert::protocol twinsert::core twinsert::compliance twinsert::planning_tamp Threads::Threads
+  PUBLIC twinsert::protocol twinsert::core twinsert::compliance twinsert::planning_tamp Boost::headers Threads::Threads
   PRIVATE twinsert_warnings twinsert::ur)
 
 # The twin backend is built when twin/ is part of the build (its target is defined before server/).

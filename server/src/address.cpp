@@ -1,6 +1,6 @@
 #include "twinsert/server/address.hpp"
 
-#include <asio/ip/address.hpp>
+#include <boost/asio/ip/address.hpp>
 #include <stdexcept>
 
 namespace twinsert::server {
@@ -38,14 +38,19 @@ ListenAddress parseListenAddress(const std::string& text) {
   return out;
 }
 
+std::string formatHostPort(const std::string& host, std::uint16_t port) {
+  const bool v6 = host.find(':') != std::string::npos;
+  return (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
+}
+
 bool isLoopbackAddress(const std::string& host) {
-  asio::error_code ec;
-  const asio::ip::address a = asio::ip::make_address(host, ec);
+  boost::system::error_code ec;
+  const boost::asio::ip::address a = boost::asio::ip::make_address(host, ec);
   if (ec) throw std::invalid_argument("'" + host + "' is not an IPv4 or IPv6 address");
   if (a.is_v4()) return a.to_v4().is_loopback();
   const auto v6 = a.to_v6();
   if (v6.is_loopback()) return true;
-  if (v6.is_v4_mapped()) return asio::ip::make_address_v4(asio::ip::v4_mapped, v6).is_loopback();
+  if (v6.is_v4_mapped()) return boost::asio::ip::make_address_v4(boost::asio::ip::v4_mapped, v6).is_loopback();
   return false;
 }
 

@@ -1,6 +1,6 @@
 // Methods about the cell and its scene: cell.describe, cell.state, scene.reset, cell.startup,
 // cell.unlock_protective_stop.
-#include <asio.hpp>
+#include "net.hpp"
 
 #include "server_impl.hpp"
 #include "session.hpp"
@@ -70,7 +70,7 @@ struct StartupWait : std::enable_shared_from_this<StartupWait> {
     }
     if (!finished && !timed_out) {
       timer.expires_after(std::chrono::milliseconds(50));
-      timer.async_wait([self = shared_from_this()](asio::error_code ec) {
+      timer.async_wait([self = shared_from_this()](error_code ec) {
         if (!ec) self->poll();
       });
       return;

@@ -1,8 +1,8 @@
 // Methods that queue and inspect jobs: insert, execute (a stored plan), job.status, job.list,
 // job.cancel, job.trace, job.wait.
-#include <asio.hpp>
 #include <chrono>
 #include <cstdint>
+#include "net.hpp"
 
 #include "json_views.hpp"
 #include "server_impl.hpp"
@@ -122,7 +122,7 @@ void registerJobMethods(Server::Impl& server) {
         };
         wait->timer.expires_after(
             std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(timeout_s)));
-        wait->timer.async_wait([s, answer](asio::error_code ec) {
+        wait->timer.async_wait([s, answer](error_code ec) {
           if (!ec) s->post([answer] { answer(true); });
         });
         server.jobs->whenDone(job, [s, answer] { s->post([answer] { answer(false); }); });

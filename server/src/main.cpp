@@ -20,8 +20,13 @@ void usage(std::FILE* out) {
                "                       [--max-connections N] [--max-write-queue BYTES] [--line-timeout S]\n"
                "                       [--max-depth N] [--job-watchdog S]\n"
                "                       [--mirror twin [--mirror-max-tcp M] [--mirror-max-force N]]\n"
+               "                       [--http HOST:PORT [--viewer-dir DIR]]\n"
                "  --listen      address to listen on (default 127.0.0.1:7420; port 0 = ephemeral).\n"
                "                A non-loopback address requires --token-file.\n"
+               "  --http        also serve the browser viewer (docs/viewer.md) and the same JSON-RPC over a\n"
+               "                WebSocket at /rpc on this address (e.g. 127.0.0.1:7421; port 0 = ephemeral).\n"
+               "                A non-loopback address requires --token-file.\n"
+               "  --viewer-dir  the viewer's folder (page/, node_modules/); default: the source tree's.\n"
                "  --realtime    pace the control loop to the wall clock (always true on a real cell).\n"
                "  --realtime-priority N  SCHED_FIFO priority 1-99 for the control loop (root; 500 Hz cells).\n"
                "  --backend ur  the physical UR3 cell; --cell names a cell file with a \"ur\" section per\n"
@@ -91,6 +96,10 @@ int main(int argc, char** argv) {
         return 0;
       } else if (arg == "--listen") {
         listen = value();
+      } else if (arg == "--http") {
+        options.http = parseListenAddress(value());
+      } else if (arg == "--viewer-dir") {
+        options.viewer_dir = value();
       } else if (arg == "--backend") {
         options.backend = value();
       } else if (arg == "--mirror") {
@@ -148,6 +157,8 @@ int main(int argc, char** argv) {
     Server server(options, log);
     // Tests and scripts that ask for port 0 read the bound port from this line on stdout.
     std::printf("listening %s %u\n", options.listen.host.c_str(), static_cast<unsigned>(server.port()));
+    if (const auto http = server.httpPort())
+      std::printf("viewer http://%s/\n", formatHostPort(options.http->host, *http).c_str());
     std::fflush(stdout);
     server.run();
   } catch (const std::exception& e) {

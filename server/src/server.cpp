@@ -1,17 +1,22 @@
 #include "twinsert/server/server.hpp"
 
 #include <algorithm>
-#include <asio.hpp>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <thread>
+#include "net.hpp"
 
+#include "http_server.hpp"
 #include "server_impl.hpp"
 #include "session.hpp"
 #include "twinsert/server/mirror_backend.hpp"
 
 #ifndef TWINSERT_ASSETS_DIR
 #define TWINSERT_ASSETS_DIR "assets"
+#endif
+#ifndef TWINSERT_VIEWER_DIR
+#define TWINSERT_VIEWER_DIR "viewer"
 #endif
 
 namespace twinsert::server {
@@ -27,19 +32,19 @@ std::string readTokenFile(const std::string& path) {
   return token.substr(first, last - first + 1);
 }
 
+Server::Impl::Impl(ServerOptions o, Logger& l) : options(std::move(o)), log(l) {}
+Server::Impl::~Impl() = default;
+
 void Server::Impl::accept() {
   if (!acceptor || !acceptor->is_open()) return;
-  acceptor->async_accept(asio::make_strand(io), [this](asio::error_code ec, tcp::socket socket) {
+  acceptor->async_accept(asio::make_strand(io), [this](error_code ec, tcp::socket socket) {
     if (ec) {
       if (ec == asio::error::operation_aborted || !acceptor->is_open()) return;
-      // Out of descriptors (EMFILE) fails every accept at once: retrying at once would spin a core
-      // and flood the log. Back off from 10 ms up to 1 s; the pending connection waits in the backlog.
-      accept_backoff = std::clamp(accept_backoff * 2, SteadyClock::duration(std::chrono::milliseconds(10)),
-                                  SteadyClock::duration(std::chrono::seconds(1)));
+      accept_backoff = nextAcceptBackoff(accept_backoff);
       log.throttled(LogLevel::Warn, "accept_failed", "error", ec.message(), "retry_in_ms",
                     std::chrono::duration_cast<std::chrono::milliseconds>(accept_backoff).count());
       accept_retry->expires_after(accept_backoff);
-      accept_retry->async_wait([this](asio::error_code wait_ec) {
+      accept_retry->async_wait([this](error_code wait_ec) {
         if (!wait_ec) accept();
       });
       return;
@@ -50,7 +55,7 @@ void Server::Impl::accept() {
     {
       std::lock_guard lock(sessions_mutex);
       const std::uint64_t id = next_session++;
-      session = std::make_shared<Session>(*this, std::move(socket), id);
+      session = std::make_shared<LineSession>(*this, std::move(socket), id);
       over_limit = sessions.size() >= options.max_connections;
       if (!over_limit) sessions[id] = session;
     }
@@ -93,6 +98,10 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
   if (!isLoopbackAddress(o.listen.host) && !o.token)
     throw std::invalid_argument("listening on non-loopback address " + o.listen.host +
                                 " requires --token-file (mutating methods then need 'auth')");
+  if (o.http && !isLoopbackAddress(o.http->host) && !o.token)
+    throw std::invalid_argument("the viewer on non-loopback address " + o.http->host +
+                                " requires --token-file (mutating methods then need 'auth')");
+  if (o.viewer_dir.empty()) o.viewer_dir = TWINSERT_VIEWER_DIR;
   s.cell = core::loadCell(o.cell_file);
   s.backend = makeBackend(o.backend, s.cell);
   if (!o.mirror.empty()) {
@@ -119,12 +128,19 @@ Server::Server(ServerOptions options, Logger& log) : impl_(std::make_unique<Impl
   s.accept_retry.emplace(*s.accept_strand);
   s.acceptor->open(endpoint.protocol());
   s.acceptor->set_option(tcp::acceptor::reuse_address(true));
-  asio::error_code ec;
+  error_code ec;
   s.acceptor->bind(endpoint, ec);
   if (ec)
     throw std::runtime_error("cannot listen on " + o.listen.host + ":" + std::to_string(o.listen.port) + ": " +
                              ec.message());
   s.acceptor->listen();
+  if (o.http) {
+    const std::filesystem::path viewer(o.viewer_dir);
+    s.http = std::make_unique<HttpServer>(
+        s, *o.http, ViewerFiles{viewer / "page", viewer / "node_modules", std::filesystem::path(TWINSERT_ASSETS_DIR)});
+    log.info("viewer_listening", "address", o.http->host, "port", s.http->port(), "page",
+             "http://" + formatHostPort(o.http->host, s.http->port()) + "/");
+  }
   log.info("server_listening", "address", o.listen.host, "port", port(), "backend", s.backend->kind(), "realtime",
            o.realtime ? "true" : "false", "auth", o.token ? "required" : "off");
 }
@@ -137,6 +153,9 @@ Server::~Server() {
 }
 
 std::uint16_t Server::port() const { return impl_->acceptor->local_endpoint().port(); }
+std::optional<std::uint16_t> Server::httpPort() const {
+  return impl_->http ? std::optional(impl_->http->port()) : std::nullopt;
+}
 ControlLoop& Server::controlLoop() { return *impl_->loop; }
 JobStore& Server::jobs() { return *impl_->jobs; }
 
@@ -154,12 +173,13 @@ void Server::run() {
   std::optional<asio::signal_set> signals;
   if (s.options.handle_signals) {
     signals.emplace(s.io, SIGINT, SIGTERM);
-    signals->async_wait([this](asio::error_code ec, int signo) {
+    signals->async_wait([this](error_code ec, int signo) {
       if (!ec) requestStop(signo == SIGTERM ? "SIGTERM" : "SIGINT");
     });
   }
   s.loop->start();
   s.accept();
+  if (s.http) s.http->start();
   auto work = asio::make_work_guard(s.io);
   std::vector<std::thread> threads;
   for (int i = 0; i < std::max(1, s.options.io_threads); ++i) threads.emplace_back([&s] { s.io.run(); });
@@ -172,10 +192,11 @@ void Server::run() {
   }
   s.log.info("server_stopping", "reason", why);
   asio::post(*s.accept_strand, [&s] {
-    asio::error_code ec;
+    error_code ec;
     s.acceptor->close(ec);
     s.accept_retry->cancel();
   });
+  if (s.http) s.http->stop();
   // Motion first, whatever planning is doing: a plan in progress is told to stop (cooperatively,
   // at its next check), the loop stops a running job's arm within a cycle and the job ends
   // interrupted ("stopped safely", trace kept). Then planning is joined, and jobs that a finishing

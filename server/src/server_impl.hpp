@@ -2,7 +2,7 @@
 // session, the method files (*_methods.cpp) and the JSON views share. Not public API.
 #pragma once
 
-#include <asio.hpp>
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <functional>
@@ -12,7 +12,9 @@
 #include <optional>
 #include <string>
 #include <vector>
+#include "net.hpp"
 
+#include "net.hpp"
 #include "twinsert/protocol/jsonrpc.hpp"
 #include "twinsert/server/auth_limiter.hpp"
 #include "twinsert/server/backend.hpp"
@@ -23,7 +25,6 @@
 
 namespace twinsert::server {
 
-using asio::ip::tcp;
 using protocol::ErrorCode;
 using protocol::ParamReader;
 using protocol::ProtocolError;
@@ -35,7 +36,16 @@ inline SteadyClock::duration seconds(double s) {
   return std::chrono::duration_cast<SteadyClock::duration>(std::chrono::duration<double>(s));
 }
 
+// Out of descriptors (EMFILE) fails every accept at once: retrying at once would spin a core and
+// flood the log. The wait after a failed accept doubles from 10 ms up to 1 s; the pending
+// connection waits in the backlog.
+inline SteadyClock::duration nextAcceptBackoff(SteadyClock::duration previous) {
+  return std::clamp(previous * 2, SteadyClock::duration(std::chrono::milliseconds(10)),
+                    SteadyClock::duration(std::chrono::seconds(1)));
+}
+
 class Session;
+class HttpServer;
 
 struct Method {
   bool mutating = false;
@@ -52,7 +62,8 @@ Method sync(bool mutating, Fn fn) {
 }
 
 struct Server::Impl {
-  Impl(ServerOptions o, Logger& l) : options(std::move(o)), log(l) {}
+  Impl(ServerOptions o, Logger& l);
+  ~Impl();
 
   ServerOptions options;
   Logger& log;
@@ -73,6 +84,7 @@ struct Server::Impl {
   std::optional<asio::steady_timer> accept_retry;  // backs off after a failed accept (out of descriptors)
   SteadyClock::duration accept_backoff{};
   std::unique_ptr<AuthLimiter> auth_limiter;
+  std::unique_ptr<HttpServer> http;  // the viewer's port (--http), when asked for
 
   std::mutex stop_mutex;
   std::condition_variable stop_cv;

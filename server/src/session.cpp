@@ -11,21 +11,20 @@ constexpr std::size_t kDroppableBacklogBytes = 1 << 20;  // state notifications 
 
 }  // namespace
 
-Session::Session(Server::Impl& server, tcp::socket socket, std::uint64_t id)
+Session::Session(Server::Impl& server, asio::any_io_executor strand, std::uint64_t id)
     : server_(server),
-      socket_(std::move(socket)),
-      decoder_(server.options.max_line_bytes),
-      state_timer_(socket_.get_executor()),
-      line_timer_(socket_.get_executor()),
-      stall_timer_(socket_.get_executor()),
-      id_(id) {
+      strand_(std::move(strand)),
+      id_(id),
+      state_timer_(strand_),
+      stall_timer_(strand_),
+      write_timer_(strand_) {
   limits_.max_depth = server.options.max_json_depth;
 }
 
 void Session::start() {
   identifyPeer();
   server_.log.info("client_connected", "session", id_, "peer", peer_);
-  read();
+  readMore();
 }
 
 void Session::startRejected(const std::string& why) {
@@ -50,9 +49,9 @@ void Session::close() {
   closed_ = true;
   if (listener_) server_.jobs->removeListener(listener_);
   state_timer_.cancel();
-  line_timer_.cancel();
   stall_timer_.cancel();
-  // Free what was queued, except the buffer an async_write in flight still reads.
+  write_timer_.cancel();
+  // Free what was queued, except the buffer a write in flight still reads.
   if (writing_ && !outbox_.empty()) {
     outbox_.erase(outbox_.begin() + 1, outbox_.end());
     queued_bytes_ = outbox_.front().size();
@@ -60,9 +59,7 @@ void Session::close() {
     outbox_.clear();
     queued_bytes_ = 0;
   }
-  asio::error_code ec;
-  socket_.shutdown(tcp::socket::shutdown_both, ec);
-  socket_.close(ec);
+  closeTransport();
   server_.log.info("client_disconnected", "session", id_, "peer", peer_, "dropped_notifications", dropped_);
   std::lock_guard lock(server_.sessions_mutex);
   server_.sessions.erase(id_);
@@ -90,85 +87,26 @@ void Session::subscribe(bool job_events, double state_rate_hz) {
 void Session::scheduleState() {
   state_timer_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(1.0 / state_rate_hz_)));
-  state_timer_.async_wait([self = shared_from_this(), generation = ++state_generation_](asio::error_code ec) {
+  state_timer_.async_wait([self = shared_from_this(), generation = ++state_generation_](error_code ec) {
     if (ec || self->closed_ || generation != self->state_generation_ || self->state_rate_hz_ <= 0.0) return;
     self->sendMessage(protocol::notification("cell.state", self->server_.cellState()), /*droppable=*/true);
     self->scheduleState();
   });
 }
 
-void Session::identifyPeer() {
-  asio::error_code ec;
-  const auto peer = socket_.remote_endpoint(ec);
-  peer_address_ = ec ? std::string("?") : peer.address().to_string();
-  peer_ = ec ? std::string("?") : peer_address_ + ":" + std::to_string(peer.port());
-  socket_.set_option(tcp::no_delay(true), ec);  // small request/response lines: latency matters
-}
-
-void Session::read() {
-  socket_.async_read_some(asio::buffer(buffer_), [self = shared_from_this()](asio::error_code ec, std::size_t n) {
-    if (ec) {
-      self->close();
-      return;
-    }
-    if (self->closed_ || self->closing_) return;
-    self->events_.clear();
-    self->decoder_.feed(std::string_view(self->buffer_.data(), n), self->events_);
-    for (auto& e : self->events_) {
-      if (self->closed_ || self->closing_) return;  // e.g. an HTTP request line: nothing after it runs
-      ++self->lines_seen_;
-      self->handleLine(e);
-    }
-    if (self->closed_ || self->closing_) return;
-    self->watchHalfSentLine();
-    if (self->queued_bytes_ > self->readPauseBytes()) return self->pauseReading();
-    self->read();
-  });
-}
-
-void Session::watchHalfSentLine() {
-  if (!decoder_.midLine()) {
-    if (line_timer_armed_) line_timer_.cancel();
-    line_timer_armed_ = false;
-    return;
-  }
-  if (line_timer_armed_ && line_timer_lines_ == lines_seen_) return;  // the same line: keep its deadline
-  line_timer_armed_ = true;
-  line_timer_lines_ = lines_seen_;
-  line_timer_.expires_after(seconds(server_.options.line_timeout_s));
-  line_timer_.async_wait([self = shared_from_this(), lines = lines_seen_](asio::error_code ec) {
-    if (ec || self->closed_ || !self->line_timer_armed_ || self->line_timer_lines_ != lines) return;
-    if (!self->decoder_.midLine()) return;
-    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
-                                "line_timeout", "pending_bytes", self->decoder_.pending());
-    self->close();
-  });
-}
-
-void Session::handleLine(protocol::DecodedLine& line) {
-  if (line.kind == protocol::DecodedLine::Kind::Oversize) {
-    server_.log.warn("line_too_long", "session", id_, "limit", decoder_.maxLineBytes());
-    sendMessage(protocol::errorResponse(
-        nullptr, ErrorCode::LineTooLong,
-        "request line longer than " + std::to_string(decoder_.maxLineBytes()) + " bytes was discarded",
-        Json{{"max_line_bytes", decoder_.maxLineBytes()}}));
-    return;
-  }
-  if (line.text.empty()) return;  // blank lines are keep-alives
-  if (protocol::looksLikeHttp(line.text)) {
-    server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", id_, "peer", peer_, "why", "http_request");
-    sendMessage(
-        protocol::errorResponse(nullptr, ErrorCode::InvalidRequest,
-                                "this port speaks JSON-RPC 2.0 over JSON lines, not HTTP: the connection is closed"));
-    closeAfterWrites();
-    return;
-  }
-  protocol::ParsedLine parsed = protocol::parseRequestLine(line.text, limits_);
+void Session::messageReceived(std::string_view text) {
+  protocol::ParsedLine parsed = protocol::parseRequestLine(text, limits_);
   if (!parsed.request) {
     if (parsed.error_response) sendMessage(*parsed.error_response);
     return;
   }
   dispatch(*parsed.request);
+}
+
+void Session::readDone() {
+  if (stopped()) return;
+  if (queued_bytes_ > readPauseBytes()) return pauseReading();
+  readMore();
 }
 
 void Session::dispatch(const Request& request) {
@@ -211,30 +149,33 @@ void Session::send(std::string line, bool droppable) {
   }
   queued_bytes_ += line.size();
   outbox_.push_back(std::move(line));
-  if (!writing_) write();
+  if (!writing_) writeFront();
 }
 
-void Session::write() {
+void Session::writeFront() {
   writing_ = true;
-  asio::async_write(socket_, asio::buffer(outbox_.front()),
-                    [self = shared_from_this()](asio::error_code ec, std::size_t) {
-                      if (self->outbox_.empty()) return;  // closed meanwhile: the queue was freed
-                      self->queued_bytes_ -= self->outbox_.front().size();
-                      self->outbox_.pop_front();
-                      if (ec) {
-                        self->writing_ = false;
-                        self->close();
-                        return;
-                      }
-                      if (self->reading_paused_ && self->queued_bytes_ <= self->readPauseBytes() / 2)
-                        self->resumeReading();
-                      if (self->outbox_.empty()) {
-                        self->writing_ = false;
-                        if (self->closing_) self->close();
-                      } else {
-                        self->write();
-                      }
-                    });
+  watchWrite();
+  writeMessage(outbox_.front());
+}
+
+void Session::writeDone(const error_code& ec) {
+  if (outbox_.empty()) return;  // closed meanwhile: the queue was freed
+  ++writes_done_;
+  queued_bytes_ -= outbox_.front().size();
+  outbox_.pop_front();
+  if (ec) {
+    writing_ = false;
+    close();
+    return;
+  }
+  if (reading_paused_ && queued_bytes_ <= readPauseBytes() / 2) resumeReading();
+  if (outbox_.empty()) {
+    writing_ = false;
+    write_timer_.cancel();
+    if (closing_) close();
+  } else {
+    writeFront();
+  }
 }
 
 std::size_t Session::readPauseBytes() const {
@@ -244,18 +185,120 @@ std::size_t Session::readPauseBytes() const {
 void Session::pauseReading() {
   reading_paused_ = true;
   stall_timer_.expires_after(seconds(server_.options.line_timeout_s));
-  stall_timer_.async_wait([self = shared_from_this()](asio::error_code ec) {
+  stall_timer_.async_wait([self = shared_from_this()](error_code ec) {
     if (ec || self->closed_ || !self->reading_paused_) return;
-    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
-                                "write_stalled", "queued_bytes", self->queued_bytes_);
-    self->close();
+    self->dropStalled("reading paused");
   });
 }
 
 void Session::resumeReading() {
   reading_paused_ = false;
   stall_timer_.cancel();
-  if (!closed_ && !closing_) read();
+  if (!stopped()) readMore();
+}
+
+void Session::watchWrite() {
+  // Re-armed by each write: a write that does not complete within line_timeout_s means a peer that
+  // reads nothing, even one that sends nothing either (a subscriber that went away silently).
+  write_timer_.expires_after(seconds(server_.options.line_timeout_s));
+  write_timer_.async_wait([self = shared_from_this(), done = writes_done_](error_code ec) {
+    if (ec || self->closed_ || !self->writing_ || self->writes_done_ != done) return;
+    self->dropStalled("write not completing");
+  });
+}
+
+void Session::dropStalled(const char* what) {
+  server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", id_, "peer", peer_, "why", "write_stalled",
+                        "stall", what, "queued_bytes", queued_bytes_);
+  close();
+}
+
+LineSession::LineSession(Server::Impl& server, tcp::socket socket, std::uint64_t id)
+    : Session(server, socket.get_executor(), id),
+      socket_(std::move(socket)),
+      decoder_(server.options.max_line_bytes),
+      line_timer_(strand_) {}
+
+void LineSession::identifyPeer() {
+  error_code ec;
+  const auto peer = socket_.remote_endpoint(ec);
+  peer_address_ = ec ? std::string("?") : peer.address().to_string();
+  peer_ = ec ? std::string("?") : peer_address_ + ":" + std::to_string(peer.port());
+  socket_.set_option(tcp::no_delay(true), ec);  // small request/response lines: latency matters
+}
+
+void LineSession::readMore() {
+  auto self = std::static_pointer_cast<LineSession>(shared_from_this());
+  socket_.async_read_some(asio::buffer(buffer_), [self](error_code ec, std::size_t n) {
+    if (ec) {
+      self->close();
+      return;
+    }
+    if (self->stopped()) return;
+    self->events_.clear();
+    self->decoder_.feed(std::string_view(self->buffer_.data(), n), self->events_);
+    for (auto& e : self->events_) {
+      if (self->stopped()) return;  // e.g. an HTTP request line: nothing after it runs
+      ++self->lines_seen_;
+      self->handleLine(e);
+    }
+    if (self->stopped()) return;
+    self->watchHalfSentLine();
+    self->readDone();
+  });
+}
+
+void LineSession::writeMessage(const std::string& line) {
+  auto self = std::static_pointer_cast<LineSession>(shared_from_this());
+  asio::async_write(socket_, asio::buffer(line), [self](error_code ec, std::size_t) { self->writeDone(ec); });
+}
+
+void LineSession::closeTransport() {
+  line_timer_.cancel();
+  error_code ec;
+  socket_.shutdown(tcp::socket::shutdown_both, ec);
+  socket_.close(ec);
+}
+
+void LineSession::watchHalfSentLine() {
+  if (!decoder_.midLine()) {
+    if (line_timer_armed_) line_timer_.cancel();
+    line_timer_armed_ = false;
+    return;
+  }
+  if (line_timer_armed_ && line_timer_lines_ == lines_seen_) return;  // the same line: keep its deadline
+  line_timer_armed_ = true;
+  line_timer_lines_ = lines_seen_;
+  line_timer_.expires_after(seconds(server_.options.line_timeout_s));
+  auto self = std::static_pointer_cast<LineSession>(shared_from_this());
+  line_timer_.async_wait([self, lines = lines_seen_](error_code ec) {
+    if (ec || self->closed() || !self->line_timer_armed_ || self->line_timer_lines_ != lines) return;
+    if (!self->decoder_.midLine()) return;
+    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
+                                "line_timeout", "pending_bytes", self->decoder_.pending());
+    self->close();
+  });
+}
+
+void LineSession::handleLine(protocol::DecodedLine& line) {
+  if (line.kind == protocol::DecodedLine::Kind::Oversize) {
+    server_.log.warn("line_too_long", "session", id_, "limit", decoder_.maxLineBytes());
+    sendMessage(protocol::errorResponse(
+        nullptr, ErrorCode::LineTooLong,
+        "request line longer than " + std::to_string(decoder_.maxLineBytes()) + " bytes was discarded",
+        Json{{"max_line_bytes", decoder_.maxLineBytes()}}));
+    return;
+  }
+  if (line.text.empty()) return;  // blank lines are keep-alives
+  if (protocol::looksLikeHttp(line.text)) {
+    server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", id_, "peer", peer_, "why", "http_request");
+    sendMessage(
+        protocol::errorResponse(nullptr, ErrorCode::InvalidRequest,
+                                "this port speaks JSON-RPC 2.0 over JSON lines, not HTTP: the connection is closed"));
+    closeAfterWrites();
+    return;
+  }
+  messageReceived(line.text);
 }
 
 }  // namespace twinsert::server

@@ -1,18 +1,21 @@
-// Private to the server's sources: one client connection. It reads request lines, dispatches them
-// on Server::Impl's method table and writes the answers through a bounded queue (backpressure),
-// with the timers that bound what a peer can hold. Everything runs on the connection's strand
-// unless marked otherwise.
+// Private to the server's sources: one client connection, whatever carries its messages. A Session
+// dispatches each request message on Server::Impl's method table and writes the answers through a
+// bounded queue (backpressure), with the timers that bound what a peer can hold. Its transports:
+// LineSession (JSON lines on the TCP port, below) and WebSocketSession (one message per text frame
+// on the viewer's port, http_server.cpp). Everything runs on the connection's strand unless marked
+// otherwise.
 #pragma once
 
 #include <array>
-#include <asio.hpp>
 #include <cstdint>
 #include <deque>
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "net.hpp"
 #include "server_impl.hpp"
 #include "twinsert/protocol/line_decoder.hpp"
 
@@ -20,11 +23,15 @@ namespace twinsert::server {
 
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  Session(Server::Impl& server, tcp::socket socket, std::uint64_t id);
+  virtual ~Session() = default;
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
 
+  // Identifies the peer, logs the connection and starts reading. Strand only.
   void start();
 
-  // Over the connection limit: one error line, then the connection is closed (no request is read).
+  // Over the connection limit: one error message, then the connection is closed (no request is
+  // read). Strand only.
   void startRejected(const std::string& why);
 
   const std::string& peerAddress() const { return peer_address_; }
@@ -32,7 +39,7 @@ class Session : public std::enable_shared_from_this<Session> {
   const std::string& peer() const { return peer_; }
 
   // Thread-safe: posts onto this session's strand.
-  void post(std::function<void()> f) { asio::post(socket_.get_executor(), std::move(f)); }
+  void post(std::function<void()> f) { asio::post(strand_, std::move(f)); }
   void sendMessage(const Json& message, bool droppable = false) { send(protocol::serializeLine(message), droppable); }
   void respond(const Json& id, Json result) { sendMessage(protocol::resultResponse(id, std::move(result))); }
   void respondError(const Json& id, const ProtocolError& e) { sendMessage(protocol::errorResponse(id, e)); }
@@ -51,54 +58,90 @@ class Session : public std::enable_shared_from_this<Session> {
   bool jobEvents() const { return listener_ != 0; }
   double stateRate() const { return state_rate_hz_; }
 
+ protected:
+  // `strand`: the executor every handler of this connection runs on (its socket's).
+  Session(Server::Impl& server, asio::any_io_executor strand, std::uint64_t id);
+
+  // The transport. Each is called on the strand; the asynchronous ones report back through
+  // messageReceived()/readDone() and writeDone().
+  virtual void identifyPeer() = 0;  // sets peer_ and peer_address_
+  virtual void readMore() = 0;      // one asynchronous read; its messages go to messageReceived()
+  // Writes `line` (one serialized message, '\n'-terminated) asynchronously; calls writeDone(ec).
+  virtual void writeMessage(const std::string& line) = 0;
+  virtual void closeTransport() = 0;  // closes the connection at once (called once, from close())
+
+  // One request message (a line without its '\n', a WebSocket text frame).
+  void messageReceived(std::string_view text);
+  // A read's messages were handled: read again, or pause while the client does not read its answers.
+  void readDone();
+  void writeDone(const error_code& ec);
+  bool stopped() const { return closed_ || closing_; }
+
+  Server::Impl& server_;
+  protocol::JsonLimits limits_;
+  asio::any_io_executor strand_;
+  std::string peer_;          // address:port, for logs
+  std::string peer_address_;  // address alone, for the auth limiter
+  std::uint64_t id_;
+
  private:
   void scheduleState();
-  void identifyPeer();
-  void read();
-
-  // A line begun and not ended within line_timeout_s (a slowloris holding a buffer and a
-  // connection) drops the connection. Complete lines, however slow between them, never do.
-  void watchHalfSentLine();
-
-  void handleLine(protocol::DecodedLine& line);
   void dispatch(const Request& request);
   void send(std::string line, bool droppable);
-  void write();
+  void writeFront();
 
   // Backpressure: while this much of the answers is still unwritten, the connection's requests
   // are not read, so a client that pipelines without reading costs neither CPU nor memory. A
-  // client that stays unread for line_timeout_s is dropped (`why=write_stalled`).
+  // client that stays unread for line_timeout_s is dropped (`why=write_stalled`): reading paused
+  // that long, or one write not completing that long (a client that sends nothing and reads
+  // nothing of a stream it subscribed to).
   std::size_t readPauseBytes() const;
-
   void pauseReading();
   void resumeReading();
+  void watchWrite();
+  void dropStalled(const char* what);
 
-  Server::Impl& server_;
-  tcp::socket socket_;
-  protocol::LineDecoder decoder_;
-  protocol::JsonLimits limits_;
-  std::vector<protocol::DecodedLine> events_;
-  // 16 KiB, left uninitialised: an idle connection costs a few KB of RSS, not the whole buffer,
-  // and one read's worth of pipelined requests ties up an I/O thread for less.
-  std::array<char, 16 * 1024> buffer_;
   std::deque<std::string> outbox_;
   std::size_t queued_bytes_ = 0;
   bool writing_ = false;
   bool closed_ = false;
   bool closing_ = false;  // no more reads; close once the queue is written
   std::uint64_t dropped_ = 0;
+  std::uint64_t writes_done_ = 0;
   asio::steady_timer state_timer_;
-  asio::steady_timer line_timer_;
   asio::steady_timer stall_timer_;
+  asio::steady_timer write_timer_;
   bool reading_paused_ = false;  // backpressure: the client is not reading its answers
-  bool line_timer_armed_ = false;
-  std::uint64_t lines_seen_ = 0, line_timer_lines_ = 0;
   std::uint64_t state_generation_ = 0;
   double state_rate_hz_ = 0.0;
   std::uint64_t listener_ = 0;
-  std::uint64_t id_;
-  std::string peer_;          // address:port, for logs
-  std::string peer_address_;  // address alone, for the auth limiter
+};
+
+// JSON-RPC over JSON lines on the TCP port (docs/protocol.md).
+class LineSession final : public Session {
+ public:
+  LineSession(Server::Impl& server, tcp::socket socket, std::uint64_t id);
+
+ private:
+  void identifyPeer() override;
+  void readMore() override;
+  void writeMessage(const std::string& line) override;
+  void closeTransport() override;
+
+  // A line begun and not ended within line_timeout_s (a slowloris holding a buffer and a
+  // connection) drops the connection. Complete lines, however slow between them, never do.
+  void watchHalfSentLine();
+  void handleLine(protocol::DecodedLine& line);
+
+  tcp::socket socket_;
+  protocol::LineDecoder decoder_;
+  std::vector<protocol::DecodedLine> events_;
+  // 16 KiB, left uninitialised: an idle connection costs a few KB of RSS, not the whole buffer,
+  // and one read's worth of pipelined requests ties up an I/O thread for less.
+  std::array<char, 16 * 1024> buffer_;
+  asio::steady_timer line_timer_;
+  bool line_timer_armed_ = false;
+  std::uint64_t lines_seen_ = 0, line_timer_lines_ = 0;
 };
 
 }  // namespace twinsert::server

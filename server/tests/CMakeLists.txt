@@ -1,5 +1,5 @@
 add_executable(server_tests test_address.cpp test_mock_cell.cpp test_jobs.cpp test_server_socket.cpp
-                            test_server_hardening.cpp)
+                            test_server_hardening.cpp test_viewer_port.cpp)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_insert_request.cpp)
   target_sources(server_tests PRIVATE test_insert_request.cpp)
 endif()

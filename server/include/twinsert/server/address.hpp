@@ -15,6 +15,9 @@ struct ListenAddress {
 // "HOST:PORT", "[V6]:PORT" or "HOST". Throws std::invalid_argument naming what is wrong.
 ListenAddress parseListenAddress(const std::string& text);
 
+// "HOST:PORT", with an IPv6 host in brackets: the authority of a URL.
+std::string formatHostPort(const std::string& host, std::uint16_t port);
+
 // True for 127.0.0.0/8, ::1 and ::ffff:127.x.y.z. Unspecified (0.0.0.0, ::) and everything else
 // is not loopback. Throws std::invalid_argument for text that is not an IP address.
 bool isLoopbackAddress(const std::string& host);

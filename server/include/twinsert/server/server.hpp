@@ -23,7 +23,11 @@ class JobStore;
 
 struct ServerOptions {
   ListenAddress listen;
-  std::string backend;  // empty: the first of availableBackends()
+  // The viewer's port (docs/viewer.md): the page over HTTP and the same JSON-RPC over a WebSocket
+  // at /rpc. Off when unset; the token rule of `listen` applies to it too.
+  std::optional<ListenAddress> http;
+  std::string viewer_dir;  // empty: the source tree's viewer/ (page/ and node_modules/ inside)
+  std::string backend;     // empty: the first of availableBackends()
   // "twin": mirror mode on the ur backend (mirror_backend.hpp); empty: none.
   std::string mirror;
   double mirror_max_tcp_divergence_m = 0.01;
@@ -68,7 +72,8 @@ class Server {
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
 
-  std::uint16_t port() const;  // the bound port (useful with port 0)
+  std::uint16_t port() const;                     // the bound port (useful with port 0)
+  std::optional<std::uint16_t> httpPort() const;  // the viewer's bound port, when --http was given
 
   // Serves until requestStop(): stops motion safely, flushes the journal, closes connections.
   void run();
