@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
+#include <utility>
 
 namespace twinsert::server {
 
@@ -20,7 +21,6 @@ ControlLoop::ControlLoop(Backend& backend, JobStore& jobs, Logger& log, bool rea
       job_watchdog_s_(job_watchdog_s) {
   if (!(job_watchdog_s > 0.0) || !std::isfinite(job_watchdog_s))
     throw std::invalid_argument("the job watchdog must be a positive number of seconds");
-  snapshot_.arms.resize(backend_.cell().armNames().size());
   publish(0.0);
 }
 
@@ -45,8 +45,12 @@ void ControlLoop::stop(const std::string& why) {
 }
 
 CellSnapshot ControlLoop::snapshot() const {
-  std::lock_guard lock(snapshot_mutex_);
-  return snapshot_;
+  std::shared_ptr<const CellSnapshot> latest;
+  {
+    std::lock_guard lock(snapshot_mutex_);
+    latest = snapshot_;
+  }
+  return *latest;
 }
 
 void ControlLoop::runOnLoop(std::function<Json(Backend&)> task, TaskDone done) {
@@ -64,20 +68,21 @@ void ControlLoop::runOnLoop(std::function<Json(Backend&)> task, TaskDone done) {
 void ControlLoop::publish(double work_s) {
   core::Cell& cell = backend_.cell();
   if (backend_.hasGroundTruth()) backend_.truePartPoses(parts_scratch_);
-  std::lock_guard lock(snapshot_mutex_);
-  snapshot_.cycle = cycle_;
-  for (std::size_t i = 0; i < snapshot_.arms.size(); ++i) snapshot_.arms[i] = cell.read(static_cast<int>(i));
-  snapshot_.time_s = snapshot_.arms.empty() ? 0.0 : snapshot_.arms[0].time_s;
-  snapshot_.has_ground_truth = backend_.hasGroundTruth();
-  snapshot_.parts = parts_scratch_;
-  snapshot_.missed_cycles = missed_;
-  snapshot_.extra = backend_.extraState();
+  auto next = std::make_shared<CellSnapshot>();
+  next->cycle = cycle_;
+  next->arms.resize(cell.armNames().size());
+  for (std::size_t i = 0; i < next->arms.size(); ++i) next->arms[i] = cell.read(static_cast<int>(i));
+  next->time_s = next->arms.empty() ? 0.0 : next->arms[0].time_s;
+  next->has_ground_truth = backend_.hasGroundTruth();
+  next->parts = parts_scratch_;
+  next->missed_cycles = missed_;
+  next->extra = backend_.extraState();
   max_work_s_ = std::max(max_work_s_, work_s);
-  snapshot_.max_cycle_work_s = max_work_s_;
-  if (active_)
-    snapshot_.active_job = active_->id();
-  else
-    snapshot_.active_job.clear();
+  next->max_cycle_work_s = max_work_s_;
+  if (active_) next->active_job = active_->id();
+  std::shared_ptr<const CellSnapshot> previous;  // freed after the lock, not under it
+  std::lock_guard lock(snapshot_mutex_);
+  previous = std::exchange(snapshot_, std::move(next));
 }
 
 bool ControlLoop::cellAtRest() {

@@ -137,7 +137,9 @@ struct HttpServer::Impl {
   asio::steady_timer retry;
   SteadyClock::duration backoff{};
   std::uint16_t port = 0;
-  std::atomic<std::size_t> connections{0};  // HTTP connections, WebSocket sessions apart
+  // HTTP connections, WebSocket sessions apart. Shared: a connection whose handler was still
+  // queued when the server stopped is destroyed with the io_context, after this Impl.
+  std::shared_ptr<std::atomic<std::size_t>> connections = std::make_shared<std::atomic<std::size_t>>(0);
 };
 
 namespace {
@@ -146,10 +148,11 @@ namespace {
 // WebSocket, which then becomes a WebSocketSession.
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
-  HttpConnection(HttpServer::Impl& http, tcp::socket socket) : http_(http), stream_(std::move(socket)) {
-    ++http_.connections;
+  HttpConnection(HttpServer::Impl& http, tcp::socket socket)
+      : http_(http), open_(http.connections), stream_(std::move(socket)) {
+    ++*open_;
   }
-  ~HttpConnection() { --http_.connections; }
+  ~HttpConnection() { --*open_; }
   HttpConnection(const HttpConnection&) = delete;
   HttpConnection& operator=(const HttpConnection&) = delete;
 
@@ -165,7 +168,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void send(http::response<Body> response);
   void shutdown();
 
-  HttpServer::Impl& http_;
+  HttpServer::Impl& http_;  // used by handlers only, which run while the server does
+  std::shared_ptr<std::atomic<std::size_t>> open_;
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
@@ -310,7 +314,7 @@ void HttpServer::Impl::accept() {
     backoff = SteadyClock::duration::zero();
     const auto connection_strand = socket.get_executor();
     auto connection = std::make_shared<HttpConnection>(*this, std::move(socket));
-    if (connections > server.options.max_connections) {
+    if (*connections > server.options.max_connections) {
       asio::post(connection_strand, [connection] {
         connection->refuse(http::status::service_unavailable, "the viewer port is at its connection limit");
       });

@@ -58,6 +58,14 @@ std::string knownAssemblyDirectory(const std::string& parts_dir, const std::stri
 
 std::vector<std::string> insertionParameterNames() { return compliance::insertionParameterNames(); }
 
+Json insertionGoalToJson(const compliance::InsertionGoal& goal) {
+  const Eigen::Vector3d& d = goal.insertion_direction_world;
+  return Json{{"direction", {d.x(), d.y(), d.z()}},
+              {"approach_distance_m", goal.approach_distance_m},
+              {"insertion_depth_m", goal.insertion_depth_m},
+              {"depth_tolerance_m", goal.depth_tolerance_m}};
+}
+
 Json insertionParametersToJson(const compliance::InsertionParameters& p) {
   Json j = Json::object();
   for (const auto& n : compliance::numericInsertionParameters()) j[n.name] = p.*(n.member);

@@ -25,10 +25,7 @@ void registerJobMethods(Server::Impl& server) {
     InsertSpec spec = parseInsertRequest(p, server.cell, server.options.parts_dir);
     Json request = p.json();
     request["effective_parameters"] = insertionParametersToJson(spec.parameters);
-    request["effective_goal"] = Json{{"direction", vec(spec.goal.insertion_direction_world)},
-                                     {"approach_distance_m", spec.goal.approach_distance_m},
-                                     {"insertion_depth_m", spec.goal.insertion_depth_m},
-                                     {"depth_tolerance_m", spec.goal.depth_tolerance_m}};
+    request["effective_goal"] = insertionGoalToJson(spec.goal);
     auto job = server.jobs->submit(std::move(request), std::move(spec));
     return Json{{"id", job->id()}, {"state", jobStateName(job->state())}};
   });

@@ -237,7 +237,8 @@ class MirroredBackend final : public Backend {
       arms[description().arms[a].name] = Json{
           {"tcp_divergence_m", divergence_[a].tcp_m},
           {"force_divergence_n", divergence_[a].force_n},
-          {"twin_tcp_position", {divergence_[a].twin_tcp[0], divergence_[a].twin_tcp[1], divergence_[a].twin_tcp[2]}}};
+          {"twin_tcp_position", {divergence_[a].twin_tcp[0], divergence_[a].twin_tcp[1], divergence_[a].twin_tcp[2]}},
+          {"twin_q", std::vector<double>(divergence_[a].twin_q.begin(), divergence_[a].twin_q.end())}};
     return Json{{"mirror",
                  {{"arms", arms},
                   {"max_tcp_divergence_m", options_.max_tcp_divergence_m},
@@ -255,6 +256,7 @@ class MirroredBackend final : public Backend {
         continue;
       }
       d.twin_tcp = t.T_world_tcp.translation();
+      d.twin_q = t.q;
       d.tcp_m = (r.T_world_tcp.translation() - d.twin_tcp).norm();
       d.force_n = (r.wrench_sensor.head<3>() - t.wrench_sensor.head<3>()).norm();
     }
@@ -264,6 +266,7 @@ class MirroredBackend final : public Backend {
   struct Divergence {
     double tcp_m = 0.0, force_n = 0.0;
     Eigen::Vector3d twin_tcp = Eigen::Vector3d::Zero();
+    core::Joint6 twin_q = core::Joint6::Zero();  // for the viewer's overlay of the twin's arm
   };
   class Cell final : public core::Cell {
    public:

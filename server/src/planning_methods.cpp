@@ -73,6 +73,7 @@ void registerPlanningMethods(Server::Impl& server) {
                 spec.goal.insertion_depth_m = plan->insertion_depth_m;
                 spec.goal.depth_tolerance_m = plan->depth_tolerance_m;
                 request["plan_id"] = stored.id;
+                request["effective_goal"] = insertionGoalToJson(spec.goal);
                 auto job = server.jobs->submitPlan(request, "assemble", plan, std::move(spec));
                 answer["id"] = job->id();
                 answer["state"] = jobStateName(job->state());

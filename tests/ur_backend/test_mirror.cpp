@@ -88,6 +88,10 @@ TEST(MirrorGuard, SeesTheTwinsPartsAndTheTwinFollowsTheCell) {
   const protocol::Json extra = mirror->extraState();
   const double tcp = extra["mirror"]["arms"]["right"]["tcp_divergence_m"];
   EXPECT_LT(tcp, 1e-3) << extra.dump();
+  // The twin's joint angles, which the viewer draws over the real arm.
+  const auto twin_q = extra["mirror"]["arms"]["right"]["twin_q"].get<std::vector<double>>();
+  ASSERT_EQ(twin_q.size(), 6u);
+  for (int j = 0; j < 6; ++j) EXPECT_NEAR(twin_q[static_cast<std::size_t>(j)], q[j], 1e-3) << "joint " << j;
   EXPECT_FALSE(mirror->jobFault());
 }
 

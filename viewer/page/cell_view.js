@@ -1,7 +1,7 @@
 // The cell in 3D: both arms from the URDF (its collision geometry: it has no visuals), grippers at
 // their widths, table, torso, the parts at their poses, the wrist force as an arrow at each TCP,
-// the TCP frames, the held part's target during an insertion and, in mirror mode, where the twin's
-// TCP is. World frame as the server's: metres, z up. Renders only when something changed.
+// the TCP frames, the held part's target during an insertion and, in mirror mode, the twin's arms
+// over the real ones. World frame as the server's: metres, z up. Renders only when something changed.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { STLLoader } from 'three/addons/loaders/STLLoader.js';
@@ -43,7 +43,7 @@ export class CellView {
     const sun = new THREE.DirectionalLight(0xffffff, 1.5);
     sun.position.set(1, -1, 3);
     this.scene.add(sun);
-    this.arms = new Map();  // name -> {robot, tcp, arrow, ghost, frames}
+    this.arms = new Map();  // name -> {arm, robot, tcpFrame, arrow, twin, sensorInTcp, joints}
     this.parts = new Map();  // name -> Object3D
     this.partsWanted = new Set();
     this.meshAssemblies = new Set();  // assemblies of the part library: their parts have STL meshes
@@ -85,33 +85,45 @@ export class CellView {
       setPose(box, fixture.pose);
       this.scene.add(box);
     }
-    const loader = new URDFLoader();
-    loader.parseCollision = true;
-    loader.parseVisual = false;
+    this.urdfText = urdfText;
     for (const arm of describe.arms) {
-      const robot = loader.parse(urdfText);
-      const material = new THREE.MeshLambertMaterial({ color: ARM_COLOURS[arm.name] ?? 0xaaaaaa });
-      robot.traverse((o) => {
-        if (o.isMesh) o.material = material;
-        o.visible = true;
-      });
-      const base = new THREE.Group();
-      setPose(base, arm.frames.T_world_base);
-      base.add(robot);
-      this.scene.add(base);
+      const robot = this.addRobot(arm, new THREE.MeshLambertMaterial({ color: ARM_COLOURS[arm.name] ?? 0xaaaaaa }));
       const tcpFrame = new THREE.AxesHelper(0.05);
       this.scene.add(tcpFrame);
       const arrow = new THREE.ArrowHelper(new THREE.Vector3(0, 0, 1), new THREE.Vector3(), 0.01, 0xd01010);
       arrow.visible = false;
       this.scene.add(arrow);
-      const ghost = new THREE.Mesh(new THREE.SphereGeometry(0.012, 12, 8),
-        new THREE.MeshBasicMaterial({ color: 0x10a010, transparent: true, opacity: 0.5 }));
-      ghost.visible = false;
-      this.scene.add(ghost);
       const sensorInTcp = quaternion(arm.frames.T_flange_tcp).invert().multiply(quaternion(arm.frames.T_flange_sensor));
-      this.arms.set(arm.name, { robot, tcpFrame, arrow, ghost, sensorInTcp, joints: arm.joints, applied: null });
+      this.arms.set(arm.name, { arm, robot, tcpFrame, arrow, twin: null, sensorInTcp, joints: arm.joints });
     }
     this.requestRender();
+  }
+
+  // One UR3 from the URDF at the arm's base, drawn with `material`.
+  addRobot(arm, material) {
+    const loader = new URDFLoader();
+    loader.parseCollision = true;
+    loader.parseVisual = false;
+    const robot = loader.parse(this.urdfText);
+    robot.traverse((o) => {
+      if (o.isMesh) o.material = material;
+      o.visible = true;
+    });
+    const base = new THREE.Group();
+    setPose(base, arm.frames.T_world_base);
+    base.add(robot);
+    this.scene.add(base);
+    return robot;
+  }
+
+  // Mirror mode: the twin's arm, translucent, over the real one.
+  showTwin(a, q) {
+    if (!a.twin) {
+      a.twin = this.addRobot(a.arm, new THREE.MeshBasicMaterial({
+        color: 0x20c020, transparent: true, opacity: 0.35, depthWrite: false,
+      }));
+    }
+    a.joints.forEach((joint, i) => a.twin.setJointValue(joint, q[i]));
   }
 
   jointCount(arm) {
@@ -146,9 +158,7 @@ export class CellView {
         a.arrow.setLength(length, Math.min(0.03, length * 0.3), Math.min(0.015, length * 0.15));
       }
       const mirror = state.mirror && state.mirror.arms && state.mirror.arms[name];
-      a.ghost.visible = Boolean(mirror && mirror.twin_tcp_position);
-      if (a.ghost.visible) a.ghost.position.set(...mirror.twin_tcp_position);
-      a.applied = s.q;
+      if (mirror && mirror.twin_q) this.showTwin(a, mirror.twin_q);
     }
     this.syncParts(state.parts || {});
     this.lastStateReceivedAt = receivedAt;

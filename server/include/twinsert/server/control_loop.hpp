@@ -123,8 +123,11 @@ class ControlLoop {
   double max_work_s_ = 0.0;
   std::vector<PartPose> parts_scratch_;
 
+  // Built whole each cycle, then swapped in: the lock guards a pointer swap, so a reader that is
+  // preempted while holding it (a busy machine, many state subscribers) delays the loop by no
+  // more than that, and never by a copy.
   mutable std::mutex snapshot_mutex_;
-  CellSnapshot snapshot_;
+  std::shared_ptr<const CellSnapshot> snapshot_;
 
   std::mutex tasks_mutex_;
   std::vector<std::pair<std::function<Json(Backend&)>, TaskDone>> tasks_;

@@ -29,4 +29,8 @@ InsertSpec parseInsertRequest(const protocol::ParamReader& params, const core::C
 // InsertionParameters as JSON (defaults in cell.describe, effective values in job records).
 protocol::Json insertionParametersToJson(const compliance::InsertionParameters& p);
 
+// The goal an insertion runs with, as a job record's request.effective_goal: direction ([x,y,z],
+// world), approach_distance_m, insertion_depth_m, depth_tolerance_m.
+protocol::Json insertionGoalToJson(const compliance::InsertionGoal& goal);
+
 }  // namespace twinsert::server
