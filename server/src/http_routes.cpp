@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <boost/asio/ip/address.hpp>
 #include <system_error>
 #include <vector>
 
@@ -48,6 +49,14 @@ std::string contentType(const std::filesystem::path& file) {
 
 bool endsWith(std::string_view s, std::string_view suffix) {
   return s.size() >= suffix.size() && s.substr(s.size() - suffix.size()) == suffix;
+}
+
+// "192.168.1.20" or "[fe80::1]": an address, not a name that DNS could point anywhere.
+bool isIpLiteral(std::string_view host) {
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  boost::system::error_code ec;
+  (void)boost::asio::ip::make_address(std::string(host), ec);
+  return !ec;
 }
 
 // `root`/`rel` when it is a regular file inside root with links resolved.
@@ -102,6 +111,10 @@ std::optional<ResolvedTarget> resolveHttpTarget(std::string_view target, const V
       why = "/vendor/ serves only three, urdf-loader and uplot";
       return std::nullopt;
     }
+    if (!endsWith(seg.back(), ".js") && !endsWith(seg.back(), ".css") && !endsWith(seg.back(), ".map")) {
+      why = "/vendor/ serves scripts and style sheets only";  // no package page runs on this origin
+      return std::nullopt;
+    }
     root = files.modules_dir / std::string(seg[1]);
     rel = joinFrom(2);
     immutable = true;
@@ -135,10 +148,10 @@ bool hostIsThisServer(std::string_view host_header, const ListenAddress& listen,
   std::string port(1, ':');  // not ":" + to_string(): GCC 12 warns there (-Wrestrict, a false positive)
   port += std::to_string(bound_port);
   if (!endsWith(host_header, port) || host_header.size() == port.size()) return false;
-  if (listen.host == "0.0.0.0" || listen.host == "::") return true;
+  const std::string_view host = host_header.substr(0, host_header.size() - port.size());
+  if (listen.host == "0.0.0.0" || listen.host == "::") return isIpLiteral(host);
   if (host_header == formatHostPort(listen.host, bound_port)) return true;
   if (!isLoopbackAddress(listen.host)) return false;
-  const std::string_view host = host_header.substr(0, host_header.size() - port.size());
   return host == "localhost" || host == "127.0.0.1" || host == "[::1]";
 }
 

@@ -30,7 +30,7 @@ struct ResolvedTarget {
 // Maps a request target to a file:
 //   /                              -> page_dir/index.html
 //   /<name>                        -> page_dir/<name>
-//   /vendor/<three|urdf-loader|uplot>/<path>  -> modules_dir/<package>/<path>
+//   /vendor/<three|urdf-loader|uplot>/<path>.js|.css|.map  -> modules_dir/<package>/<path>
 //   /assets/robots/<name>.urdf     -> assets_dir/robots/<name>.urdf
 //   /assets/parts/<assembly>/<name>.stl|.json -> assets_dir/parts/<assembly>/<name>
 // The query string is ignored. Every path segment must match [A-Za-z0-9_.-]+ and not start with
@@ -39,8 +39,9 @@ struct ResolvedTarget {
 std::optional<ResolvedTarget> resolveHttpTarget(std::string_view target, const ViewerFiles& files, std::string& why);
 
 // The Host header names this server: `listen`'s host (or, on loopback, localhost, 127.0.0.1 or
-// [::1]) with the bound port; any host with that port when listening on a wildcard address. A
-// page that reaches the server under another name (DNS rebinding) is refused.
+// [::1]) with the bound port; on a wildcard address, any IP address (not a name) with that port.
+// A page that reaches the server under another name (DNS rebinding: a name the attacker's DNS
+// points at this machine) is refused.
 bool hostIsThisServer(std::string_view host_header, const ListenAddress& listen, std::uint16_t bound_port);
 
 // A WebSocket handshake's Origin: absent (not a browser) or "http://" + the Host header. Anything

@@ -28,7 +28,7 @@ std::string_view view(beast::string_view s) { return {s.data(), s.size()}; }
 class WebSocketSession final : public Session {
  public:
   WebSocketSession(Server::Impl& server, beast::tcp_stream stream, std::uint64_t id)
-      : Session(server, stream.get_executor(), id), ws_(std::move(stream)) {}
+      : Session(server, stream.get_executor(), id), ws_(std::move(stream)), message_timer_(strand_) {}
 
   // Completes the handshake of `request`, then serves the session, or with `reject_why` sends one
   // error and closes it (over the connection limit).
@@ -38,11 +38,18 @@ class WebSocketSession final : public Session {
   std::shared_ptr<WebSocketSession> self() { return std::static_pointer_cast<WebSocketSession>(shared_from_this()); }
   void identifyPeer() override;
   void readMore() override;
-  void writeMessage(const std::string& line) override;
+  void writeChunk(const char* data, std::size_t size, bool last) override;
   void closeTransport() override;
+  // A message begun and not ended within line_timeout_s drops the connection, as a half-sent
+  // line does on the TCP port; an idle connection is never timed out.
+  void watchHalfSentMessage();
+  void handleMessage();
 
   websocket::stream<beast::tcp_stream> ws_;
   beast::flat_buffer buffer_;
+  asio::steady_timer message_timer_;
+  bool message_timer_armed_ = false;
+  std::uint64_t messages_seen_ = 0;
 };
 
 void WebSocketSession::accept(const http::request<http::string_body>& request, std::optional<std::string> reject_why) {
@@ -56,6 +63,7 @@ void WebSocketSession::accept(const http::request<http::string_body>& request, s
   ws_.set_option(websocket::stream_base::decorator(
       [](websocket::response_type& response) { response.set(http::field::server, kServerName); }));
   ws_.read_message_max(server_.options.max_line_bytes);
+  ws_.text(true);  // every message this server sends is JSON text
   ws_.async_accept(request, [self = self(), why = std::move(reject_why)](error_code ec) {
     if (ec) {
       self->server_.log.throttled(LogLevel::Warn, "websocket_handshake_failed", "peer", self->peer_, "error",
@@ -79,7 +87,8 @@ void WebSocketSession::identifyPeer() {
 }
 
 void WebSocketSession::readMore() {
-  ws_.async_read(buffer_, [self = self()](error_code ec, std::size_t) {
+  // Some of a message at a time (read_some), so that a message left half sent can be timed out.
+  ws_.async_read_some(buffer_, 0, [self = self()](error_code ec, std::size_t) {
     if (ec) {
       if (ec == websocket::error::message_too_big)
         self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_,
@@ -88,28 +97,51 @@ void WebSocketSession::readMore() {
       return;
     }
     if (self->stopped()) return;
-    const std::string_view text(static_cast<const char*>(self->buffer_.data().data()), self->buffer_.size());
-    if (!self->ws_.got_text()) {
-      self->sendMessage(
-          protocol::errorResponse(nullptr, ErrorCode::InvalidRequest,
-                                  "binary frames are not read: send each JSON-RPC message as one text frame"));
-    } else if (!text.empty()) {  // an empty frame is a keep-alive, as a blank line is
-      self->messageReceived(text);
+    if (!self->ws_.is_message_done()) {
+      self->watchHalfSentMessage();
+      return self->readMore();
     }
-    self->buffer_.consume(self->buffer_.size());
+    ++self->messages_seen_;
+    self->message_timer_.cancel();
+    self->message_timer_armed_ = false;
+    self->handleMessage();
     self->readDone();
   });
 }
 
-void WebSocketSession::writeMessage(const std::string& line) {
-  // The session queues '\n'-terminated lines; a frame carries the message without it.
-  const std::size_t size = !line.empty() && line.back() == '\n' ? line.size() - 1 : line.size();
-  ws_.text(true);
-  ws_.async_write(asio::buffer(line.data(), size),
-                  [self = self()](error_code ec, std::size_t) { self->writeDone(ec); });
+void WebSocketSession::handleMessage() {
+  const std::string_view text(static_cast<const char*>(buffer_.data().data()), buffer_.size());
+  if (!ws_.got_text()) {
+    sendMessage(protocol::errorResponse(nullptr, ErrorCode::InvalidRequest,
+                                        "binary frames are not read: send each JSON-RPC message as one text frame"));
+  } else if (!text.empty()) {  // an empty frame is a keep-alive, as a blank line is
+    messageReceived(text);
+  }
+  buffer_.consume(buffer_.size());
+  if (buffer_.capacity() > kWriteChunkBytes) buffer_.shrink_to_fit();  // one long message: not kept
+}
+
+void WebSocketSession::watchHalfSentMessage() {
+  if (message_timer_armed_) return;  // the same message: keep its deadline
+  message_timer_armed_ = true;
+  message_timer_.expires_after(seconds(server_.options.line_timeout_s));
+  message_timer_.async_wait([self = self(), message = messages_seen_](error_code ec) {
+    if (ec || self->closed() || !self->message_timer_armed_ || self->messages_seen_ != message) return;
+    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
+                                "line_timeout", "pending_bytes", self->buffer_.size());
+    self->close();
+  });
+}
+
+void WebSocketSession::writeChunk(const char* data, std::size_t size, bool last) {
+  // The session queues '\n'-terminated lines; a message carries its text without the newline.
+  if (last && size > 0 && data[size - 1] == '\n') --size;
+  ws_.async_write_some(last, asio::buffer(data, size),
+                       [self = self()](error_code ec, std::size_t) { self->chunkWritten(ec); });
 }
 
 void WebSocketSession::closeTransport() {
+  message_timer_.cancel();
   auto& stream = beast::get_lowest_layer(ws_);
   error_code ec;
   stream.socket().shutdown(tcp::socket::shutdown_both, ec);
@@ -207,6 +239,10 @@ void HttpConnection::handle(http::request<http::string_body> request) {
       return answer(request, http::status::forbidden,
                     "Origin '" + std::string(origin->substr(0, 100)) + "' is not this server's page");
     }
+    // A client speaks after the handshake's answer; bytes already here would be lost in the
+    // hand-over to the WebSocket.
+    if (buffer_.size() != 0)
+      return answer(request, http::status::bad_request, "data sent before the WebSocket handshake was answered");
     return upgrade(std::move(request));
   }
   if (request.method() != http::verb::get && request.method() != http::verb::head)

@@ -155,19 +155,25 @@ void Session::send(std::string line, bool droppable) {
 void Session::writeFront() {
   writing_ = true;
   watchWrite();
-  writeMessage(outbox_.front());
+  const std::string& line = outbox_.front();
+  const std::size_t size = std::min(kWriteChunkBytes, line.size() - write_offset_);
+  writeChunk(line.data() + write_offset_, size, write_offset_ + size == line.size());
 }
 
-void Session::writeDone(const error_code& ec) {
+void Session::chunkWritten(const error_code& ec) {
   if (outbox_.empty()) return;  // closed meanwhile: the queue was freed
   ++writes_done_;
-  queued_bytes_ -= outbox_.front().size();
-  outbox_.pop_front();
-  if (ec) {
+  if (ec || closed_) {
     writing_ = false;
     close();
     return;
   }
+  const std::string& line = outbox_.front();
+  write_offset_ += std::min(kWriteChunkBytes, line.size() - write_offset_);
+  if (write_offset_ < line.size()) return writeFront();
+  write_offset_ = 0;
+  queued_bytes_ -= line.size();
+  outbox_.pop_front();
   if (reading_paused_ && queued_bytes_ <= readPauseBytes() / 2) resumeReading();
   if (outbox_.empty()) {
     writing_ = false;
@@ -198,8 +204,9 @@ void Session::resumeReading() {
 }
 
 void Session::watchWrite() {
-  // Re-armed by each write: a write that does not complete within line_timeout_s means a peer that
-  // reads nothing, even one that sends nothing either (a subscriber that went away silently).
+  // Re-armed by each chunk: one that does not complete within line_timeout_s means a peer that
+  // reads nothing, even one that sends nothing either (a subscriber that went away silently). A
+  // slow reader of a long answer is not dropped: each chunk it takes is progress.
   write_timer_.expires_after(seconds(server_.options.line_timeout_s));
   write_timer_.async_wait([self = shared_from_this(), done = writes_done_](error_code ec) {
     if (ec || self->closed_ || !self->writing_ || self->writes_done_ != done) return;
@@ -248,9 +255,9 @@ void LineSession::readMore() {
   });
 }
 
-void LineSession::writeMessage(const std::string& line) {
+void LineSession::writeChunk(const char* data, std::size_t size, bool /*last*/) {
   auto self = std::static_pointer_cast<LineSession>(shared_from_this());
-  asio::async_write(socket_, asio::buffer(line), [self](error_code ec, std::size_t) { self->writeDone(ec); });
+  asio::async_write(socket_, asio::buffer(data, size), [self](error_code ec, std::size_t) { self->chunkWritten(ec); });
 }
 
 void LineSession::closeTransport() {

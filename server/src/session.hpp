@@ -23,6 +23,8 @@ namespace twinsert::server {
 
 class Session : public std::enable_shared_from_this<Session> {
  public:
+  static constexpr std::size_t kWriteChunkBytes = 64 * 1024;
+
   virtual ~Session() = default;
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
@@ -66,15 +68,17 @@ class Session : public std::enable_shared_from_this<Session> {
   // messageReceived()/readDone() and writeDone().
   virtual void identifyPeer() = 0;  // sets peer_ and peer_address_
   virtual void readMore() = 0;      // one asynchronous read; its messages go to messageReceived()
-  // Writes `line` (one serialized message, '\n'-terminated) asynchronously; calls writeDone(ec).
-  virtual void writeMessage(const std::string& line) = 0;
+  // Writes `size` bytes of a serialized message ('\n'-terminated; `last`: the chunk that ends it)
+  // asynchronously, then calls chunkWritten(ec). A message goes out in chunks of at most
+  // kWriteChunkBytes, so that a slow reader of a long answer shows progress (watchWrite()).
+  virtual void writeChunk(const char* data, std::size_t size, bool last) = 0;
   virtual void closeTransport() = 0;  // closes the connection at once (called once, from close())
 
   // One request message (a line without its '\n', a WebSocket text frame).
   void messageReceived(std::string_view text);
   // A read's messages were handled: read again, or pause while the client does not read its answers.
   void readDone();
-  void writeDone(const error_code& ec);
+  void chunkWritten(const error_code& ec);
   bool stopped() const { return closed_ || closing_; }
 
   Server::Impl& server_;
@@ -88,13 +92,13 @@ class Session : public std::enable_shared_from_this<Session> {
   void scheduleState();
   void dispatch(const Request& request);
   void send(std::string line, bool droppable);
-  void writeFront();
+  void writeFront();  // the next chunk of outbox_.front()
 
   // Backpressure: while this much of the answers is still unwritten, the connection's requests
   // are not read, so a client that pipelines without reading costs neither CPU nor memory. A
   // client that stays unread for line_timeout_s is dropped (`why=write_stalled`): reading paused
-  // that long, or one write not completing that long (a client that sends nothing and reads
-  // nothing of a stream it subscribed to).
+  // that long, or one chunk of a write not completing that long (a client that sends nothing and
+  // reads nothing of a stream it subscribed to).
   std::size_t readPauseBytes() const;
   void pauseReading();
   void resumeReading();
@@ -103,6 +107,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   std::deque<std::string> outbox_;
   std::size_t queued_bytes_ = 0;
+  std::size_t write_offset_ = 0;  // bytes of outbox_.front() written
   bool writing_ = false;
   bool closed_ = false;
   bool closing_ = false;  // no more reads; close once the queue is written
@@ -125,7 +130,7 @@ class LineSession final : public Session {
  private:
   void identifyPeer() override;
   void readMore() override;
-  void writeMessage(const std::string& line) override;
+  void writeChunk(const char* data, std::size_t size, bool last) override;
   void closeTransport() override;
 
   // A line begun and not ended within line_timeout_s (a slowloris holding a buffer and a

@@ -8,9 +8,9 @@
 #include "twinsert/core/part_model.hpp"
 #include "twinsert/planning/assembly_planner.hpp"
 #include "twinsert/server/insert_request.hpp"
+#include "twinsert/twin/builtin_parts.hpp"
 #include "twinsert/twin/insertion_scene.hpp"
 #include "twinsert/twin/part_spec.hpp"
-#include "twinsert/twin/builtin_parts.hpp"
 #include "twinsert/twin/twin_cell.hpp"
 
 namespace twinsert::server {

@@ -39,6 +39,7 @@ class ViewerDir {
     write("page/viewer.js", "export {};");
     write("page/.hidden.js", "secret");
     write("node_modules/three/build/three.module.js", "export const REVISION = 'test';");
+    write("node_modules/three/examples/page.html", "<script>a package's page</script>");
     write("node_modules/left-pad/index.js", "not served");
     write("secret.txt", "outside the page folder");
     std::filesystem::create_symlink(root_ / "secret.txt", root_ / "page" / "link.js");
@@ -90,6 +91,11 @@ class WsClient {
   void sendText(const std::string& text) {
     ws_.text(true);
     ws_.write(asio::buffer(text));
+  }
+  // The first fragment of a text message whose end never follows.
+  void sendFragment(const std::string& text) {
+    ws_.text(true);
+    ws_.write_some(false, asio::buffer(text));
   }
   void sendBinary(const std::string& bytes) {
     ws_.binary(true);
@@ -238,6 +244,21 @@ TEST(ViewerPort, AClientThatNeverReadsIsDroppedNotBufferedWithoutBound) {
   EXPECT_TRUE(servesANewClient(server));
 }
 
+TEST(ViewerPort, AHalfSentMessageTimesOutButAnIdleConnectionDoesNot) {
+  ViewerDir dir;
+  ServerOptions o = viewerOptions(dir);
+  o.line_timeout_s = 0.3;
+  ViewerServer server(o);
+  WsClient slow(server.httpPort()), idle(server.httpPort());
+  ASSERT_TRUE(idle.call("server.info").contains("result"));
+  slow.sendFragment(R"({"jsonrpc":"2.0","id":1,)");
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_TRUE(slow.closedByServer(std::chrono::seconds(5)));
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(3));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_TRUE(idle.call("server.info").contains("result")) << "no message begun: no timeout";
+}
+
 TEST(ViewerPort, ConnectionsShareTheLimitAndTokenRuleOfTheLinePort) {
   ViewerDir dir;
   ServerOptions o = viewerOptions(dir);
@@ -292,7 +313,7 @@ TEST(ViewerPort, ServesThePageAndItsLibrariesAndNothingElse) {
            "/../secret.txt", "/page/../../secret.txt", "/%2e%2e/secret.txt", "/.hidden.js", "/link.js",
            "/vendor/left-pad/index.js", "/vendor/three/../../secret.txt", "/assets/cells/dual_ur3.json",
            "/assets/parts/../robots/ur3_2f85.urdf", "/assets/parts/manifold/assembly.py", "/nothing.html", "x",
-           "//etc/passwd", "/vendor/three"}) {
+           "//etc/passwd", "/vendor/three", "/vendor/three/examples/page.html"}) {
     const HttpReply r = httpGet(port, target);
     EXPECT_EQ(r.status, 404u) << target;
     EXPECT_EQ(r.body.find("outside the page folder"), std::string::npos) << target;
@@ -302,6 +323,25 @@ TEST(ViewerPort, ServesThePageAndItsLibrariesAndNothingElse) {
   EXPECT_EQ(httpGet(port, "/", "", http::verb::post).status, 405u);
   EXPECT_EQ(httpGet(port, "/rpc").status, 426u) << "a plain GET of the WebSocket";
   EXPECT_EQ(httpGet(port, "/", "", http::verb::get, 20000).status, 431u);
+}
+
+TEST(ViewerPort, BytesBeforeTheHandshakesAnswerRefuseTheUpgrade) {
+  ViewerDir dir;
+  ViewerServer server(viewerOptions(dir));
+  const std::uint16_t port = server.httpPort();
+  asio::io_context io;
+  tcp::socket socket(io);
+  socket.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+  const std::string upgrade = "GET /rpc HTTP/1.1\r\nHost: " + authority(port) +
+                              "\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n"
+                              "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n";
+  asio::write(socket, asio::buffer(upgrade + "a frame sent too early"));
+  beast::flat_buffer buffer;
+  http::response<http::string_body> response;
+  beast::error_code ec;
+  http::read(socket, buffer, response, ec);
+  EXPECT_EQ(response.result_int(), 400u) << ec.message();
+  EXPECT_TRUE(servesANewClient(server));
 }
 
 TEST(ViewerPort, AnotherSitesPageCannotOpenTheWebSocket) {
@@ -327,7 +367,9 @@ TEST(ViewerRoutes, TheHostMustNameThisServer) {
   EXPECT_TRUE(hostIsThisServer("192.168.1.20:7421", lan, 7421));
   EXPECT_FALSE(hostIsThisServer("localhost:7421", lan, 7421));
   EXPECT_TRUE(hostIsThisServer("[fe80::1]:7421", ListenAddress{"fe80::1", 7421}, 7421));
-  EXPECT_TRUE(hostIsThisServer("cell-3.factory:7421", ListenAddress{"0.0.0.0", 7421}, 7421));
+  EXPECT_TRUE(hostIsThisServer("192.168.1.20:7421", ListenAddress{"0.0.0.0", 7421}, 7421));
+  EXPECT_TRUE(hostIsThisServer("[fe80::1]:7421", ListenAddress{"::", 7421}, 7421));
+  EXPECT_FALSE(hostIsThisServer("cell-3.factory:7421", ListenAddress{"0.0.0.0", 7421}, 7421)) << "a name: rebinding";
 }
 
 TEST(ViewerRoutes, TheOriginMustBeThePageOfThisHost) {

@@ -126,6 +126,13 @@ export class CellView {
     a.joints.forEach((joint, i) => a.twin.setJointValue(joint, q[i]));
   }
 
+  // The twin's gripper in mirror mode follows the real one's width (the mirror state has no
+  // width of its own: the twin's gripper is driven with the real one's commands).
+  static setFingers(robot, width) {
+    robot.setJointValue('finger_joint', width / 2);
+    robot.setJointValue('right_finger_joint', width / 2);
+  }
+
   jointCount(arm) {
     const a = this.arms.get(arm);
     if (!a) return 0;
@@ -144,8 +151,7 @@ export class CellView {
       const a = this.arms.get(name);
       if (!a) continue;
       a.joints.forEach((joint, i) => a.robot.setJointValue(joint, s.q[i]));
-      a.robot.setJointValue('finger_joint', s.gripper.width_m / 2);
-      a.robot.setJointValue('right_finger_joint', s.gripper.width_m / 2);
+      CellView.setFingers(a.robot, s.gripper.width_m);
       setPose(a.tcpFrame, s.tcp);
       const force = new THREE.Vector3(s.wrench[0], s.wrench[1], s.wrench[2])
         .applyQuaternion(a.sensorInTcp).applyQuaternion(quaternion(s.tcp));
@@ -158,7 +164,10 @@ export class CellView {
         a.arrow.setLength(length, Math.min(0.03, length * 0.3), Math.min(0.015, length * 0.15));
       }
       const mirror = state.mirror && state.mirror.arms && state.mirror.arms[name];
-      if (mirror && mirror.twin_q) this.showTwin(a, mirror.twin_q);
+      if (mirror && mirror.twin_q) {
+        this.showTwin(a, mirror.twin_q);
+        CellView.setFingers(a.twin, s.gripper.width_m);
+      }
     }
     this.syncParts(state.parts || {});
     this.lastStateReceivedAt = receivedAt;
@@ -169,6 +178,8 @@ export class CellView {
     for (const [name, object] of this.parts) {
       if (!(name in poses)) {
         this.scene.remove(object);
+        object.geometry.dispose();
+        object.material.dispose();
         this.parts.delete(name);
         this.partsWanted.delete(name);
       }

@@ -11,7 +11,7 @@ const PHASE_COLOURS = {
   impedance: 'rgba(60, 179, 113, 0.18)',
   retract: 'rgba(220, 20, 60, 0.15)',
 };
-const MAX_SAMPLES = 100000;  // 13 minutes at 125 Hz; a longer trace keeps its first samples
+const MAX_SAMPLES = 100000;  // 13 minutes at 125 Hz; a longer trace keeps its first samples (full)
 const CSV_COLUMNS = ['t', 'phase', 'p_x', 'p_y', 'p_z', 'q_x', 'q_y', 'q_z', 'q_w', 'p_cmd_x', 'p_cmd_y', 'p_cmd_z',
   'wrench_fx', 'wrench_fy', 'wrench_fz', 'wrench_mx', 'wrench_my', 'wrench_mz',
   'force_world_x', 'force_world_y', 'force_world_z'];
@@ -40,9 +40,13 @@ export class TracePlots {
     this.origin = null;
     this.dirty = false;
     this.jobId = null;
+    this.zoomed = false;  // a time range chosen by dragging: live redraws keep it
     const make = (title, unit, series) => {
       const el = document.createElement('div');
       container.appendChild(el);
+      el.addEventListener('dblclick', () => {
+        this.zoomed = false;  // uPlot zooms out on a double click
+      });
       return new uPlot({
         title,
         width,
@@ -67,6 +71,7 @@ export class TracePlots {
     if (source.select.width < 2) return;
     const min = source.posToVal(source.select.left, 'x');
     const max = source.posToVal(source.select.left + source.select.width, 'x');
+    this.zoomed = true;
     for (const u of this.plots) u.setScale('x', { min, max });
   }
 
@@ -76,8 +81,13 @@ export class TracePlots {
     this.spans = [];
     for (const key of Object.keys(this.columns)) this.columns[key] = [];
     this.origin = null;
+    this.zoomed = false;
     this.dirty = true;
     this.redraw();
+  }
+
+  get full() {
+    return this.samples.length >= MAX_SAMPLES;
   }
 
   get sampleCount() {
@@ -112,9 +122,11 @@ export class TracePlots {
     if (!this.dirty) return;
     this.dirty = false;
     const c = this.columns;
-    this.position.setData([c.t, c.px, c.py, c.pz]);
-    this.force.setData([c.t, c.fx, c.fy, c.fz]);
-    this.torque.setData([c.t, c.mx, c.my, c.mz]);
+    const rescale = !this.zoomed;  // setData would otherwise undo the zoom at every redraw
+    this.position.setData([c.t, c.px, c.py, c.pz], rescale);
+    this.force.setData([c.t, c.fx, c.fy, c.fz], rescale);
+    this.torque.setData([c.t, c.mx, c.my, c.mz], rescale);
+    if (!rescale) for (const u of this.plots) u.redraw();
   }
 
   phases() {

@@ -11,6 +11,7 @@ const STATE_RATE_HZ = Math.min(125, Math.max(1, Number(params.get('rate')) || 30
 const TRACE_POLL_MS = 200;
 const PLOT_REDRAW_MS = 100;
 const TRACE_PAGE = 1000;
+const RECONNECT_MS = 1000;
 
 const $ = (id) => document.getElementById(id);
 
@@ -28,16 +29,14 @@ class Viewer {
     this.phaseChanges = 0;
     this.errors = [];
     this.ready = false;
+    this.connections = 0;  // successful connects: 1, then one more per reconnect
   }
 
   async start() {
     this.rpc.addEventListener('cell.state', (e) => this.onState(e.detail));
     this.rpc.addEventListener('job.event', (e) => this.onJobEvent(e.detail));
     this.rpc.addEventListener('close', (e) => this.onClose(e.detail));
-    await this.rpc.connect();
-    this.setStatus('connected');
-    this.info = await this.rpc.call('server.info');
-    $('auth').hidden = !this.info.auth_required;
+    await this.connect();
     const [describe, urdf] = await Promise.all([
       this.rpc.call('cell.describe'),
       fetch('/assets/robots/ur3_2f85.urdf').then((r) => {
@@ -48,10 +47,8 @@ class Viewer {
     this.describe = describe;
     this.fillChoices(describe);
     this.view.build(describe, urdf);
-    this.onState(await this.rpc.call('cell.state'));
-    await this.rpc.call('subscribe', { events: ['job', 'state'], state_rate_hz: STATE_RATE_HZ });
+    await this.follow();
     this.bindButtons();
-    await this.refreshJobs();
     setInterval(() => this.plots.redraw(), PLOT_REDRAW_MS);
     setInterval(() => this.pollTrace(), TRACE_POLL_MS);
     setInterval(() => this.updateStats(), 500);
@@ -82,13 +79,44 @@ class Viewer {
     $('message').className = '';
   }
 
+  async connect() {
+    await this.rpc.connect();
+    this.connections++;
+    this.setStatus('connected');
+    this.info = await this.rpc.call('server.info');
+    this.authenticated = false;  // authentication holds for one connection
+    $('auth').hidden = !this.info.auth_required;
+  }
+
+  // The state now, then the streams, then the queue: a late joiner starts from a full snapshot.
+  async follow() {
+    this.onState(await this.rpc.call('cell.state'));
+    await this.rpc.call('subscribe', { events: ['job', 'state'], state_rate_hz: STATE_RATE_HZ });
+    await this.refreshJobs();
+    this.traceDone = false;  // fetch what the trace gained while disconnected
+  }
+
   onClose(detail) {
-    this.setStatus(`disconnected (${detail.code}); reload the page to reconnect`);
+    this.setStatus(`disconnected (${detail.code}); reconnecting ...`);
+    if (this.ready) setTimeout(() => this.reconnect(), RECONNECT_MS);
+  }
+
+  // The same server back on the same address (restarted, say): the cell is built already, the
+  // streams start again.
+  async reconnect() {
+    try {
+      await this.connect();
+      await this.follow();
+    } catch {
+      if (!this.rpc.connected) return;  // onClose schedules the next try
+      this.setStatus('reconnected, but the server did not answer; reload the page');
+    }
   }
 
   onState(state) {
     this.view.applyState(state, performance.now());
     this.lastState = state;
+    this.lastStateConnection = this.connections;  // which connection it came on
     this.stateCount++;
     $('time').textContent = `t = ${state.time_s.toFixed(2)} s, cycle ${state.cycle}`;
     if (state.mirror) this.showMirror(state.mirror);
@@ -111,9 +139,10 @@ class Viewer {
     this.showTrace(id);
     try {
       const status = await this.rpc.call('job.status', { id });
+      if (id !== this.activeJob) return;  // another job started meanwhile: this answer is stale
       $('job').textContent = `${id} (${status.kind}): ${status.state}`;
       if (status.phase) this.setPhase(status.phase);
-      this.goal = status.request && status.request.effective_goal;
+      if (id === this.traceJob) this.goal = status.request && status.request.effective_goal;
     } catch (e) {
       this.report(e);
     }
@@ -138,6 +167,8 @@ class Viewer {
   showTrace(id) {
     if (this.traceJob === id) return;
     this.traceJob = id;
+    this.traceGeneration = (this.traceGeneration || 0) + 1;  // answers for an earlier choice are dropped
+    this.traceOffset = 0;  // samples fetched from the server (the plots may keep fewer)
     this.traceDone = false;
     this.goal = null;
     this.view.setTarget(null);
@@ -149,22 +180,25 @@ class Viewer {
     if (!this.traceJob || this.polling || !this.rpc.connected) return;
     if (this.traceDone && this.traceJob !== this.activeJob) return;
     this.polling = true;
+    const generation = this.traceGeneration;
     try {
-      const job = this.traceJob;
       for (;;) {
-        const page = await this.rpc.call('job.trace', { id: job, offset: this.plots.sampleCount, limit: TRACE_PAGE });
-        if (job !== this.traceJob) break;
+        const page = await this.rpc.call('job.trace', { id: this.traceJob, offset: this.traceOffset, limit: TRACE_PAGE });
+        if (generation !== this.traceGeneration) break;
+        this.traceOffset += page.samples.length;
         this.plots.append(page.samples);
         this.showGoal();
         const finished = page.state !== 'queued' && page.state !== 'running';
-        if (page.samples.length < TRACE_PAGE) {
-          if (finished) this.traceDone = true;
+        if (page.samples.length < TRACE_PAGE || this.plots.full) {
+          if (finished || this.plots.full) this.traceDone = true;
           break;
         }
       }
     } catch (e) {
-      if (e.kind !== 'not_found') this.report(e);
-      this.traceDone = true;
+      if (generation === this.traceGeneration) {
+        if (e.kind !== 'not_found') this.report(e);
+        this.traceDone = true;
+      }
     } finally {
       this.polling = false;
     }

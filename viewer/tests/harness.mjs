@@ -8,11 +8,12 @@ import { chromium } from 'playwright-core';
 
 export const CHROMIUM = process.env.TWINSERT_CHROMIUM || '/usr/bin/chromium';
 
-// Starts the server; resolves with {process, port, url} once it printed both addresses.
-export function startServer(extraArgs = []) {
+// Starts the server; resolves with {process, port, url} once it printed both addresses. The
+// viewer's port is a free one unless `httpPort` names it.
+export function startServer(extraArgs = [], httpPort = 0) {
   const binary = process.env.TWINSERT_SERVER;
   if (!binary) throw new Error('TWINSERT_SERVER must name the twinsert-server binary');
-  const child = spawn(binary, ['--listen', '127.0.0.1:0', '--http', '127.0.0.1:0', '--backend', 'twin',
+  const child = spawn(binary, ['--listen', '127.0.0.1:0', '--http', `127.0.0.1:${httpPort}`, '--backend', 'twin',
     '--log-level', 'warn', ...extraArgs], { stdio: ['ignore', 'pipe', 'inherit'] });
   return new Promise((resolve, reject) => {
     let port = null;

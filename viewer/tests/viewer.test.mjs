@@ -67,26 +67,23 @@ test('during an insert the joints follow cell.state, the phase label changes and
   const phases = new Set();
   let followChecks = 0;
   let samples = 0;
-  const sampleCounts = new Set();
   for (;;) {
     // A state read from outside: the page must draw one at least as new within one stream period
     // (plus the loopback and a render; the bound is loose against a loaded machine, not the goal).
     const outside = await client.call('cell.state');
-    const started = Date.now();
     const drawn = await waitInPage(page, (t) => {
       const v = window.twinsertViewer;
       if (!v.lastState || v.lastState.time_s < t) return null;
       return { q: v.lastState.arms.right.q, drawnQ: v.view.drawnJointAngles('right'), phase: document.getElementById('phase').textContent,
         samples: v.plots.sampleCount, activeJob: v.activeJob };
     }, outside.time_s, 1000 / RATE_HZ + 1000, 'the page fell behind the stream');
-    assert.ok(Date.now() - started <= 1000 / RATE_HZ + 1000);
     assert.deepEqual(drawn.drawnQ, drawn.q, 'the arm drawn is not the state received');
     followChecks++;
     phases.add(drawn.phase);
-    samples = Math.max(samples, drawn.samples);
-    if (drawn.samples > 0) sampleCounts.add(drawn.samples);
     const status = await client.call('job.status', { id: job.id });
-    if (status.state !== 'queued' && status.state !== 'running') break;
+    const running = status.state === 'queued' || status.state === 'running';
+    if (running) samples = Math.max(samples, drawn.samples);
+    if (!running) break;
   }
   t.diagnostic(`${followChecks} follow checks, phases seen ${[...phases].join(' > ')}, ${samples} samples while running`);
   assert.ok(followChecks >= 3, `only ${followChecks} checks while the job ran`);
@@ -96,7 +93,8 @@ test('during an insert the joints follow cell.state, the phase label changes and
     null, 5000, 'the trace never completed');
   const trace = await client.call('job.trace', { id: job.id, limit: 1 });
   assert.equal(final, trace.total, 'the plot does not hold the whole trace');
-  assert.ok(sampleCounts.size >= 2, 'the plot did not gain samples while the job ran');
+  assert.ok(samples > 0, 'no sample reached the plot while the job ran');
+  assert.ok(final > samples, 'the plot did not gain samples after those');
 });
 
 test('cancel from the page cancels the job', async () => {
@@ -111,4 +109,26 @@ test('cancel from the page cancels the job', async () => {
 test('no error reached the page or its console', async () => {
   assert.deepEqual(await page.evaluate(() => window.twinsertViewer.errors), []);
   assert.deepEqual(consoleErrors, []);
+});
+
+// Last: the failed reconnects in between are console errors of their own.
+test('the page reconnects to a server restarted on its address, and follows the new one', async () => {
+  const oldCycle = await page.evaluate(() => window.twinsertViewer.lastState.cycle);
+  const httpPort = Number(new URL(server.url).port);
+  client.close();
+  await stopServer(server);
+  await waitInPage(page, () => /reconnecting/.test(document.getElementById('status').textContent), null, 5000,
+    'the page did not notice the server stopping');
+  server = await startServer(['--realtime'], httpPort);
+  client = await LineClient.connect(server.port);
+  const state = await waitInPage(page, () => {
+    const v = window.twinsertViewer;
+    return v.connections === 2 && v.lastStateConnection === 2 &&
+      { cycle: v.lastState.cycle, status: document.getElementById('status').textContent };
+  }, null, 10000, 'the page did not reconnect');
+  assert.equal(state.status, 'connected');
+  assert.ok(state.cycle < oldCycle, `cycle ${state.cycle}: not the new server's (the old one was at ${oldCycle})`);
+  const outside = await client.call('cell.state');
+  await waitInPage(page, (cycle) => window.twinsertViewer.lastState.cycle >= cycle, outside.cycle, 5000,
+    'the page does not follow the new server\'s stream');
 });
