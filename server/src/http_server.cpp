@@ -18,8 +18,8 @@ namespace websocket = beast::websocket;
 
 namespace {
 
-constexpr std::size_t kMaxHeaderBytes = 16 * 1024;
-constexpr std::size_t kMaxBodyBytes = 16 * 1024;  // the port serves GET and HEAD: no request has a body
+constexpr std::size_t kMaxHeaderBytes = std::size_t{16} * 1024;
+constexpr std::size_t kMaxBodyBytes = std::size_t{16} * 1024;  // the port serves GET and HEAD: no request has a body
 constexpr const char* kServerName = "twinsert";
 
 std::string_view view(beast::string_view s) { return {s.data(), s.size()}; }
@@ -192,9 +192,9 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void refuse(http::status status, std::string why);  // one answer, then the connection closes
 
  private:
-  void handle(http::request<http::string_body> request);
+  void handle(const http::request<http::string_body>& request);
   void serveFile(const http::request<http::string_body>& request);
-  void upgrade(http::request<http::string_body> request);
+  void upgrade(const http::request<http::string_body>& request);
   void answer(const http::request<http::string_body>& request, http::status status, std::string why);
   template <class Body>
   void send(http::response<Body> response);
@@ -222,7 +222,7 @@ void HttpConnection::read() {
   });
 }
 
-void HttpConnection::handle(http::request<http::string_body> request) {
+void HttpConnection::handle(const http::request<http::string_body>& request) {
   const std::string_view host = view(request[http::field::host]);
   if (!hostIsThisServer(host, http_.listen, http_.port))
     return answer(request, http::status::forbidden,
@@ -243,7 +243,7 @@ void HttpConnection::handle(http::request<http::string_body> request) {
     // hand-over to the WebSocket.
     if (buffer_.size() != 0)
       return answer(request, http::status::bad_request, "data sent before the WebSocket handshake was answered");
-    return upgrade(std::move(request));
+    return upgrade(request);
   }
   if (request.method() != http::verb::get && request.method() != http::verb::head)
     return answer(request, http::status::method_not_allowed, "only GET and HEAD");
@@ -278,7 +278,7 @@ void HttpConnection::serveFile(const http::request<http::string_body>& request) 
   send(std::move(response));
 }
 
-void HttpConnection::upgrade(http::request<http::string_body> request) {
+void HttpConnection::upgrade(const http::request<http::string_body>& request) {
   Server::Impl& server = http_.server;
   std::shared_ptr<WebSocketSession> session;
   bool over_limit = false;

@@ -185,7 +185,7 @@ void Session::chunkWritten(const error_code& ec) {
 }
 
 std::size_t Session::readPauseBytes() const {
-  return std::min<std::size_t>(256 * 1024, server_.options.max_write_queue_bytes / 2);
+  return std::min<std::size_t>(std::size_t{256} * 1024, server_.options.max_write_queue_bytes / 2);
 }
 
 void Session::pauseReading() {

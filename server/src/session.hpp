@@ -23,7 +23,7 @@ namespace twinsert::server {
 
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  static constexpr std::size_t kWriteChunkBytes = 64 * 1024;
+  static constexpr std::size_t kWriteChunkBytes = std::size_t{64} * 1024;
 
   virtual ~Session() = default;
   Session(const Session&) = delete;

@@ -80,7 +80,7 @@ std::string authority(std::uint16_t port) { return "127.0.0.1:" + std::to_string
 // A WebSocket client whose every wait is bounded (a server bug fails the test, never hangs it).
 class WsClient {
  public:
-  explicit WsClient(std::uint16_t port, std::optional<std::string> origin = std::nullopt) : ws_(io_) {
+  explicit WsClient(std::uint16_t port, const std::optional<std::string>& origin = std::nullopt) : ws_(io_) {
     ws_.next_layer().connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
     ws_.set_option(websocket::stream_base::decorator([origin](websocket::request_type& r) {
       if (origin) r.set(http::field::origin, *origin);
@@ -224,7 +224,7 @@ TEST(ViewerPort, AClientThatNeverReadsIsDroppedNotBufferedWithoutBound) {
   ViewerDir dir;
   ServerOptions o = viewerOptions(dir);
   o.line_timeout_s = 0.5;
-  o.max_write_queue_bytes = 256 * 1024;
+  o.max_write_queue_bytes = std::size_t{256} * 1024;
   ViewerServer server(o);
   WsClient hog(server.httpPort());
   int small = 4096;
