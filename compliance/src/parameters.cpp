@@ -180,10 +180,25 @@ void applyParameterObject(InsertionParameters& params, const nlohmann::json& obj
   }
 }
 
+// The preset a file names: `dir`/<name>.json, the name a plain word (never a path).
+std::string presetPath(const nlohmann::json& name, const std::string& preset_dir, const std::string& source) {
+  if (!name.is_string()) throw std::invalid_argument(source + ": extends must be a string");
+  const std::string n = name.get<std::string>();
+  const bool plain = !n.empty() && n.size() <= 64 && std::all_of(n.begin(), n.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_';
+  });
+  if (!plain)
+    throw std::invalid_argument(source + ": extends: '" + n.substr(0, 64) +
+                                "' is not a preset name (lower-case letters, digits, '_')");
+  if (preset_dir.empty())
+    throw std::invalid_argument(source + ": extends '" + n + "': presets are read beside a parameter file only, and a preset extends nothing");
+  return (std::filesystem::path(preset_dir) / (n + ".json")).string();
+}
+
 }  // namespace
 
 void applyInsertionParameterText(InsertionParameters& params, const std::string& text, const std::string& source,
-                                 const std::string& strategy) {
+                                 const std::string& strategy, const std::string& preset_dir) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
@@ -192,9 +207,10 @@ void applyInsertionParameterText(InsertionParameters& params, const std::string&
   }
   if (!j.is_object()) throw std::invalid_argument(source + ": must be a JSON object");
   for (const auto& [key, value] : j.items()) {
-    if (key != "format" && key != "assembly" && key != "description" && key != "parameters" && key != "strategies")
+    if (key != "format" && key != "assembly" && key != "description" && key != "extends" && key != "parameters" &&
+        key != "strategies")
       throw std::invalid_argument(source + ": unknown key '" + key +
-                                  "' (known: format, assembly, description, parameters, strategies)");
+                                  "' (known: format, assembly, description, extends, parameters, strategies)");
   }
   if (!j.contains("format") || j["format"] != "twinsert-compliance-1")
     throw std::invalid_argument(source + ": format must be \"twinsert-compliance-1\"");
@@ -204,6 +220,15 @@ void applyInsertionParameterText(InsertionParameters& params, const std::string&
     throw std::invalid_argument(source + ": description must be a string");
   InsertionParameters out = params;  // all or nothing
   if (!strategy.empty()) out.strategy = parseStrategy(strategy);
+  if (j.contains("extends")) {
+    // The shared preset first, the file's own settings over it. One level: a preset extends nothing.
+    const std::string path = presetPath(j["extends"], preset_dir, source);
+    std::ifstream in(path);
+    if (!in) throw std::invalid_argument(source + ": extends: cannot read the preset " + path);
+    std::ostringstream preset_text;
+    preset_text << in.rdbuf();
+    applyInsertionParameterText(out, preset_text.str(), path, strategy, "");
+  }
   if (j.contains("parameters")) applyParameterObject(out, j["parameters"], source + ": parameters");
   if (j.contains("strategies")) {
     const nlohmann::json& st = j["strategies"];
@@ -232,7 +257,8 @@ void applyInsertionParameterFile(InsertionParameters& params, const std::string&
   if (!in) throw std::invalid_argument(path + ": cannot read the parameter file");
   std::ostringstream text;
   text << in.rdbuf();
-  applyInsertionParameterText(params, text.str(), path, strategy);
+  applyInsertionParameterText(params, text.str(), path, strategy,
+                              (std::filesystem::path(path).parent_path() / "presets").string());
 }
 
 std::string insertionParameterFileFor(const std::string& dir, const std::string& assembly) {

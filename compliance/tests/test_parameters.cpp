@@ -1,8 +1,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <string>
+#include <unistd.h>
 
 #include "twinsert/compliance/parameters.hpp"
 
@@ -114,6 +117,70 @@ TEST(Parameters, FileLoaderNamesOutOfRangeAndMistypedValues) {
   EXPECT_NE(e.find("f.json"), std::string::npos) << e;
   e = errorOf([&] { applyInsertionParameterFile(p, "/nonexistent/x.json"); });
   EXPECT_NE(e.find("/nonexistent/x.json"), std::string::npos) << e;
+}
+
+// A folder with one assembly file and its presets/ beside it.
+class PresetDir {
+ public:
+  PresetDir() : root_(std::filesystem::temp_directory_path() / ("twinsert-presets-" + std::to_string(::getpid()))) {
+    std::filesystem::create_directories(root_ / "presets");
+  }
+  ~PresetDir() { std::filesystem::remove_all(root_); }
+  std::string write(const std::string& rel, const std::string& text) const {
+    std::ofstream(root_ / rel) << text;
+    return (root_ / rel).string();
+  }
+
+ private:
+  std::filesystem::path root_;
+};
+
+TEST(Parameters, APresetIsAppliedFirstAndTheFileOverIt) {
+  PresetDir dir;
+  dir.write("presets/shared.json", R"({"format": "twinsert-compliance-1",
+    "parameters": {"contact_force_n": 9.0, "force_limit_n": 35.0, "spiral_dip_hold_s": 1.0},
+    "strategies": {"paper": {"spiral_edge_ratio": 0.9}, "guided": {"guided_search_speed_mps": 0.012}}})");
+  const std::string file = dir.write("a.json", R"({"format": "twinsert-compliance-1", "assembly": "a",
+    "extends": "shared", "parameters": {"force_limit_n": 30.0},
+    "strategies": {"guided": {"spiral_dip_hold_s": 0.0}}})");
+  InsertionParameters paper;
+  applyInsertionParameterFile(paper, file, "paper");
+  EXPECT_DOUBLE_EQ(paper.contact_force_n, 9.0) << "from the preset";
+  EXPECT_DOUBLE_EQ(paper.force_limit_n, 30.0) << "the file over the preset";
+  EXPECT_DOUBLE_EQ(paper.spiral_edge_ratio, 0.9) << "the preset's section of the strategy";
+  EXPECT_DOUBLE_EQ(paper.spiral_dip_hold_s, 1.0);
+  InsertionParameters guided;
+  applyInsertionParameterFile(guided, file, "guided");
+  EXPECT_DOUBLE_EQ(guided.spiral_dip_hold_s, 0.0) << "the file's section over the preset's common part";
+  EXPECT_DOUBLE_EQ(guided.guided_search_speed_mps, 0.012);
+  EXPECT_DOUBLE_EQ(guided.spiral_edge_ratio, InsertionParameters{}.spiral_edge_ratio) << "not the paper's section";
+}
+
+TEST(Parameters, APresetIsNamedByAPlainWordAndExtendsNothing) {
+  PresetDir dir;
+  dir.write("presets/chained.json", R"({"format": "twinsert-compliance-1", "extends": "other"})");
+  dir.write("presets/bad.json", R"({"format": "twinsert-compliance-1", "parameters": {"force_limit_n": 1e9}})");
+  InsertionParameters p;
+  const auto with = [&](const std::string& extends) {
+    return errorOf([&] {
+      applyInsertionParameterFile(
+          p, dir.write("a.json", R"({"format": "twinsert-compliance-1", "extends": )" + extends + "}"), "paper");
+    });
+  };
+  EXPECT_NE(with(R"("../../etc/passwd")").find("is not a preset name"), std::string::npos);
+  EXPECT_NE(with(R"("presets/x")").find("is not a preset name"), std::string::npos);
+  EXPECT_NE(with(R"("")").find("is not a preset name"), std::string::npos);
+  EXPECT_NE(with("7").find("extends must be a string"), std::string::npos);
+  EXPECT_NE(with(R"("missing")").find("cannot read the preset"), std::string::npos);
+  EXPECT_NE(with(R"("chained")").find("a preset extends nothing"), std::string::npos);
+  const std::string bad = with(R"("bad")");
+  EXPECT_NE(bad.find("bad.json"), std::string::npos) << "the preset's own errors name it: " << bad;
+  EXPECT_NE(bad.find("force_limit_n"), std::string::npos) << bad;
+  EXPECT_DOUBLE_EQ(p.force_limit_n, InsertionParameters{}.force_limit_n) << "all or nothing";
+  EXPECT_NE(errorOf([&] {
+              applyInsertionParameterText(p, R"({"format": "twinsert-compliance-1", "extends": "shared"})", "text");
+            }).find("beside a parameter file only"),
+            std::string::npos);
 }
 
 }  // namespace

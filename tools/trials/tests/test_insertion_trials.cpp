@@ -208,6 +208,18 @@ TEST(InsertionTrialsGuided, EveryAssemblyParameterFileLoads) {
     ++files;
   }
   EXPECT_GE(files, 7) << "square_peg and the six assemblies";
+  // The presets load on their own too: the paper's plain recipe is the controller's defaults.
+  for (const char* preset : {"tuned", "paper"}) {
+    compliance::InsertionParameters p;
+    EXPECT_NO_THROW(compliance::applyInsertionParameterFile(
+        p, std::string(TWINSERT_ASSETS_DIR "/compliance/presets/") + preset + ".json", "paper"))
+        << preset;
+  }
+  compliance::InsertionParameters plain;
+  compliance::applyInsertionParameterFile(plain, TWINSERT_ASSETS_DIR "/compliance/presets/paper.json", "paper");
+  const compliance::InsertionParameters defaults;
+  for (const auto& info : compliance::numericInsertionParameters())
+    EXPECT_EQ(plain.*(info.member), defaults.*(info.member)) << info.name;
 }
 
 TEST(InsertionTrials, ErrorModelIsSetByNameAndBadValuesAreRefusedByName) {

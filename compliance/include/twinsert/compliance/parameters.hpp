@@ -44,14 +44,17 @@ void setInsertionParameter(InsertionParameters& params, const std::string& name,
 
 // Per-assembly parameter files (assets/compliance/<assembly>.json):
 //   {"format": "twinsert-compliance-1", "assembly": NAME, "description": TEXT,
+//    "extends": PRESET,                                   // optional: presets/PRESET.json first
 //    "parameters": {NAME: VALUE, ...},                    // every strategy
 //    "strategies": {"paper": {NAME: VALUE, ...}, ...}}    // only for that strategy
-// VALUE is a number for numeric parameters, a string for choice ones. "parameters" is applied
-// first; then the section of `strategy` (or, when empty, of the strategy the file's "parameters"
-// or `params` already selects). Every key and value is checked against the table; errors throw
-// std::invalid_argument naming the file, the key and the reason.
+// VALUE is a number for numeric parameters, a string for choice ones. The preset (a file of the
+// same format, in `preset_dir`, that extends nothing) is applied first, as a whole; then the
+// file's "parameters"; then its section of `strategy` (or, when empty, of the strategy already
+// selected). Every key and value is checked against the table; errors throw std::invalid_argument
+// naming the file, the key and the reason. A preset name is a plain word, never a path.
 void applyInsertionParameterText(InsertionParameters& params, const std::string& json_text, const std::string& source,
-                                 const std::string& strategy = "");
+                                 const std::string& strategy = "", const std::string& preset_dir = "");
+// The file's presets are read from presets/ beside it.
 void applyInsertionParameterFile(InsertionParameters& params, const std::string& path,
                                  const std::string& strategy = "");
 // The file for `assembly` under `dir` (dir/<assembly>.json), or "" when there is none.
