@@ -1,7 +1,6 @@
 // Methods about the cell and its scene: cell.describe, cell.state, scene.reset, cell.startup,
 // cell.unlock_protective_stop.
 #include "net.hpp"
-
 #include "server_impl.hpp"
 #include "session.hpp"
 

@@ -2,9 +2,8 @@
 // job.cancel, job.trace, job.wait.
 #include <chrono>
 #include <cstdint>
-#include "net.hpp"
 
-#include "json_views.hpp"
+#include "net.hpp"
 #include "server_impl.hpp"
 #include "session.hpp"
 #include "twinsert/server/insert_request.hpp"
