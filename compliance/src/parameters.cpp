@@ -180,6 +180,15 @@ void applyParameterObject(InsertionParameters& params, const nlohmann::json& obj
   }
 }
 
+// The text of the file at `path`; throws std::invalid_argument(`why`) when it cannot be read.
+std::string readParameterFile(const std::string& path, const std::string& why) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(why);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
 // The preset a file names: `dir`/<name>.json, the name a plain word (never a path).
 std::string presetPath(const nlohmann::json& name, const std::string& preset_dir, const std::string& source) {
   if (!name.is_string()) throw std::invalid_argument(source + ": extends must be a string");
@@ -191,7 +200,8 @@ std::string presetPath(const nlohmann::json& name, const std::string& preset_dir
     throw std::invalid_argument(source + ": extends: '" + n.substr(0, 64) +
                                 "' is not a preset name (lower-case letters, digits, '_')");
   if (preset_dir.empty())
-    throw std::invalid_argument(source + ": extends '" + n + "': presets are read beside a parameter file only, and a preset extends nothing");
+    throw std::invalid_argument(source + ": extends '" + n +
+                                "': presets are read beside a parameter file only, and a preset extends nothing");
   return (std::filesystem::path(preset_dir) / (n + ".json")).string();
 }
 
@@ -223,11 +233,8 @@ void applyInsertionParameterText(InsertionParameters& params, const std::string&
   if (j.contains("extends")) {
     // The shared preset first, the file's own settings over it. One level: a preset extends nothing.
     const std::string path = presetPath(j["extends"], preset_dir, source);
-    std::ifstream in(path);
-    if (!in) throw std::invalid_argument(source + ": extends: cannot read the preset " + path);
-    std::ostringstream preset_text;
-    preset_text << in.rdbuf();
-    applyInsertionParameterText(out, preset_text.str(), path, strategy, "");
+    applyInsertionParameterText(out, readParameterFile(path, source + ": extends: cannot read the preset " + path),
+                                path, strategy, "");
   }
   if (j.contains("parameters")) applyParameterObject(out, j["parameters"], source + ": parameters");
   if (j.contains("strategies")) {
@@ -253,12 +260,8 @@ void applyInsertionParameterText(InsertionParameters& params, const std::string&
 }
 
 void applyInsertionParameterFile(InsertionParameters& params, const std::string& path, const std::string& strategy) {
-  std::ifstream in(path);
-  if (!in) throw std::invalid_argument(path + ": cannot read the parameter file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  applyInsertionParameterText(params, text.str(), path, strategy,
-                              (std::filesystem::path(path).parent_path() / "presets").string());
+  applyInsertionParameterText(params, readParameterFile(path, path + ": cannot read the parameter file"), path,
+                              strategy, (std::filesystem::path(path).parent_path() / "presets").string());
 }
 
 std::string insertionParameterFileFor(const std::string& dir, const std::string& assembly) {

@@ -28,7 +28,7 @@ std::string_view view(beast::string_view s) { return {s.data(), s.size()}; }
 class WebSocketSession final : public Session {
  public:
   WebSocketSession(Server::Impl& server, beast::tcp_stream stream, std::uint64_t id)
-      : Session(server, stream.get_executor(), id), ws_(std::move(stream)), message_timer_(strand_) {}
+      : Session(server, stream.get_executor(), id), ws_(std::move(stream)) {}
 
   // Completes the handshake of `request`, then serves the session, or with `reject_why` sends one
   // error and closes it (over the connection limit).
@@ -40,15 +40,10 @@ class WebSocketSession final : public Session {
   void readMore() override;
   void writeChunk(const char* data, std::size_t size, bool last) override;
   void closeTransport() override;
-  // A message begun and not ended within line_timeout_s drops the connection, as a half-sent
-  // line does on the TCP port; an idle connection is never timed out.
-  void watchHalfSentMessage();
   void handleMessage();
 
   websocket::stream<beast::tcp_stream> ws_;
   beast::flat_buffer buffer_;
-  asio::steady_timer message_timer_;
-  bool message_timer_armed_ = false;
   std::uint64_t messages_seen_ = 0;
 };
 
@@ -97,13 +92,10 @@ void WebSocketSession::readMore() {
       return;
     }
     if (self->stopped()) return;
-    if (!self->ws_.is_message_done()) {
-      self->watchHalfSentMessage();
-      return self->readMore();
-    }
-    ++self->messages_seen_;
-    self->message_timer_.cancel();
-    self->message_timer_armed_ = false;
+    const bool partial = !self->ws_.is_message_done();
+    if (!partial) ++self->messages_seen_;
+    self->watchPartialMessage(partial, self->messages_seen_, self->buffer_.size());
+    if (partial) return self->readMore();
     self->handleMessage();
     self->readDone();
   });
@@ -121,18 +113,6 @@ void WebSocketSession::handleMessage() {
   if (buffer_.capacity() > kWriteChunkBytes) buffer_.shrink_to_fit();  // one long message: not kept
 }
 
-void WebSocketSession::watchHalfSentMessage() {
-  if (message_timer_armed_) return;  // the same message: keep its deadline
-  message_timer_armed_ = true;
-  message_timer_.expires_after(seconds(server_.options.line_timeout_s));
-  message_timer_.async_wait([self = self(), message = messages_seen_](error_code ec) {
-    if (ec || self->closed() || !self->message_timer_armed_ || self->messages_seen_ != message) return;
-    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
-                                "line_timeout", "pending_bytes", self->buffer_.size());
-    self->close();
-  });
-}
-
 void WebSocketSession::writeChunk(const char* data, std::size_t size, bool last) {
   // The session queues '\n'-terminated lines; a message carries its text without the newline.
   if (last && size > 0 && data[size - 1] == '\n') --size;
@@ -141,7 +121,6 @@ void WebSocketSession::writeChunk(const char* data, std::size_t size, bool last)
 }
 
 void WebSocketSession::closeTransport() {
-  message_timer_.cancel();
   auto& stream = beast::get_lowest_layer(ws_);
   error_code ec;
   stream.socket().shutdown(tcp::socket::shutdown_both, ec);
@@ -196,6 +175,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void serveFile(const http::request<http::string_body>& request);
   void upgrade(const http::request<http::string_body>& request);
   void answer(const http::request<http::string_body>& request, http::status status, std::string why);
+  void answerText(http::status status, std::string why, unsigned version, bool keep_alive);
   template <class Body>
   void send(http::response<Body> response);
   void shutdown();
@@ -280,38 +260,25 @@ void HttpConnection::serveFile(const http::request<http::string_body>& request) 
 
 void HttpConnection::upgrade(const http::request<http::string_body>& request) {
   Server::Impl& server = http_.server;
-  std::shared_ptr<WebSocketSession> session;
-  bool over_limit = false;
-  {
-    std::lock_guard lock(server.sessions_mutex);
-    const std::uint64_t id = server.next_session++;
-    session = std::make_shared<WebSocketSession>(server, std::move(stream_), id);
-    over_limit = server.sessions.size() >= server.options.max_connections;
-    if (!over_limit) server.sessions[id] = session;
-  }
-  std::optional<std::string> why;
-  if (over_limit)
-    why = "the server is at its connection limit (" + std::to_string(server.options.max_connections) + "); retry later";
-  session->accept(request, std::move(why));
+  auto admitted = server.admitSession(
+      [&](std::uint64_t id) { return std::make_shared<WebSocketSession>(server, std::move(stream_), id); });
+  admitted.session->accept(request, std::move(admitted.why));
 }
 
 void HttpConnection::answer(const http::request<http::string_body>& request, http::status status, std::string why) {
-  http::response<http::string_body> response{status, request.version()};
+  // A 404 keeps the connection (a page asks for many files); every other refusal closes it.
+  answerText(status, std::move(why), request.version(), request.keep_alive() && status == http::status::not_found);
+}
+
+void HttpConnection::refuse(http::status status, std::string why) { answerText(status, std::move(why), 11, false); }
+
+void HttpConnection::answerText(http::status status, std::string why, unsigned version, bool keep_alive) {
+  http::response<http::string_body> response{status, version};
   response.set(http::field::server, kServerName);
   response.set(http::field::content_type, "text/plain; charset=utf-8");
   if (status == http::status::method_not_allowed) response.set(http::field::allow, "GET, HEAD");
   response.body() = std::move(why) + "\n";
-  response.keep_alive(request.keep_alive() && status == http::status::not_found);
-  response.prepare_payload();
-  send(std::move(response));
-}
-
-void HttpConnection::refuse(http::status status, std::string why) {
-  http::response<http::string_body> response{status, 11};
-  response.set(http::field::server, kServerName);
-  response.set(http::field::content_type, "text/plain; charset=utf-8");
-  response.body() = std::move(why) + "\n";
-  response.keep_alive(false);
+  response.keep_alive(keep_alive);
   response.prepare_payload();
   send(std::move(response));
 }

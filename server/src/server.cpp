@@ -50,23 +50,14 @@ void Server::Impl::accept() {
       return;
     }
     accept_backoff = SteadyClock::duration::zero();
-    std::shared_ptr<Session> session;
-    bool over_limit = false;
-    {
-      std::lock_guard lock(sessions_mutex);
-      const std::uint64_t id = next_session++;
-      session = std::make_shared<LineSession>(*this, std::move(socket), id);
-      over_limit = sessions.size() >= options.max_connections;
-      if (!over_limit) sessions[id] = session;
-    }
+    auto admitted =
+        admitSession([&](std::uint64_t id) { return std::make_shared<LineSession>(*this, std::move(socket), id); });
     // start() touches the socket: run it on the session's strand.
-    if (over_limit) {
-      const std::string why =
-          "the server is at its connection limit (" + std::to_string(options.max_connections) + "); retry later";
-      session->post([session, why] { session->startRejected(why); });
-    } else {
+    std::shared_ptr<Session> session = admitted.session;
+    if (admitted.why)
+      session->post([session, why = *admitted.why] { session->startRejected(why); });
+    else
       session->post([session] { session->start(); });
-    }
     accept();
   });
 }

@@ -91,6 +91,24 @@ struct Server::Impl {
   bool stop_requested = false;
   std::string stop_reason;
 
+  // A new connection's session, made by make(id), joins `sessions` unless the server is at its
+  // connection limit (both ports count); `why` then says so, for Session::startRejected.
+  template <class Make>
+  auto admitSession(Make make) {
+    struct Admitted {
+      decltype(make(std::uint64_t{})) session;
+      std::optional<std::string> why;
+    } out;
+    std::lock_guard lock(sessions_mutex);
+    const std::uint64_t id = next_session++;
+    out.session = make(id);
+    if (sessions.size() < options.max_connections)
+      sessions[id] = out.session;
+    else
+      out.why = "the server is at its connection limit (" + std::to_string(options.max_connections) + "); retry later";
+    return out;
+  }
+
   void accept();
   void registerMethods();
   Json cellState() const;

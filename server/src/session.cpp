@@ -17,7 +17,8 @@ Session::Session(Server::Impl& server, asio::any_io_executor strand, std::uint64
       id_(id),
       state_timer_(strand_),
       stall_timer_(strand_),
-      write_timer_(strand_) {
+      write_timer_(strand_),
+      partial_timer_(strand_) {
   limits_.max_depth = server.options.max_json_depth;
 }
 
@@ -51,6 +52,7 @@ void Session::close() {
   state_timer_.cancel();
   stall_timer_.cancel();
   write_timer_.cancel();
+  partial_timer_.cancel();
   // Free what was queued, except the buffer a write in flight still reads.
   if (writing_ && !outbox_.empty()) {
     outbox_.erase(outbox_.begin() + 1, outbox_.end());
@@ -101,6 +103,25 @@ void Session::messageReceived(std::string_view text) {
     return;
   }
   dispatch(*parsed.request);
+}
+
+void Session::watchPartialMessage(bool partial, std::uint64_t complete, std::size_t pending_bytes) {
+  partial_bytes_ = pending_bytes;
+  if (!partial) {
+    if (partial_timer_armed_) partial_timer_.cancel();
+    partial_timer_armed_ = false;
+    return;
+  }
+  if (partial_timer_armed_ && partial_after_ == complete) return;  // the same message: keep its deadline
+  partial_timer_armed_ = true;
+  partial_after_ = complete;
+  partial_timer_.expires_after(seconds(server_.options.line_timeout_s));
+  partial_timer_.async_wait([self = shared_from_this(), complete](error_code ec) {
+    if (ec || self->closed_ || !self->partial_timer_armed_ || self->partial_after_ != complete) return;
+    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
+                                "line_timeout", "pending_bytes", self->partial_bytes_);
+    self->close();
+  });
 }
 
 void Session::readDone() {
@@ -221,10 +242,7 @@ void Session::dropStalled(const char* what) {
 }
 
 LineSession::LineSession(Server::Impl& server, tcp::socket socket, std::uint64_t id)
-    : Session(server, socket.get_executor(), id),
-      socket_(std::move(socket)),
-      decoder_(server.options.max_line_bytes),
-      line_timer_(strand_) {}
+    : Session(server, socket.get_executor(), id), socket_(std::move(socket)), decoder_(server.options.max_line_bytes) {}
 
 void LineSession::identifyPeer() {
   error_code ec;
@@ -250,7 +268,7 @@ void LineSession::readMore() {
       self->handleLine(e);
     }
     if (self->stopped()) return;
-    self->watchHalfSentLine();
+    self->watchPartialMessage(self->decoder_.midLine(), self->lines_seen_, self->decoder_.pending());
     self->readDone();
   });
 }
@@ -261,30 +279,9 @@ void LineSession::writeChunk(const char* data, std::size_t size, bool /*last*/) 
 }
 
 void LineSession::closeTransport() {
-  line_timer_.cancel();
   error_code ec;
   socket_.shutdown(tcp::socket::shutdown_both, ec);
   socket_.close(ec);
-}
-
-void LineSession::watchHalfSentLine() {
-  if (!decoder_.midLine()) {
-    if (line_timer_armed_) line_timer_.cancel();
-    line_timer_armed_ = false;
-    return;
-  }
-  if (line_timer_armed_ && line_timer_lines_ == lines_seen_) return;  // the same line: keep its deadline
-  line_timer_armed_ = true;
-  line_timer_lines_ = lines_seen_;
-  line_timer_.expires_after(seconds(server_.options.line_timeout_s));
-  auto self = std::static_pointer_cast<LineSession>(shared_from_this());
-  line_timer_.async_wait([self, lines = lines_seen_](error_code ec) {
-    if (ec || self->closed() || !self->line_timer_armed_ || self->line_timer_lines_ != lines) return;
-    if (!self->decoder_.midLine()) return;
-    self->server_.log.throttled(LogLevel::Warn, "connection_dropped", "session", self->id_, "peer", self->peer_, "why",
-                                "line_timeout", "pending_bytes", self->decoder_.pending());
-    self->close();
-  });
 }
 
 void LineSession::handleLine(protocol::DecodedLine& line) {

@@ -80,6 +80,11 @@ class Session : public std::enable_shared_from_this<Session> {
   void readDone();
   void chunkWritten(const error_code& ec);
   bool stopped() const { return closed_ || closing_; }
+  // After each read: `partial` when a message is begun and not ended (`pending_bytes` of it),
+  // `complete` the count of messages ended so far. A message left partial for line_timeout_s (a
+  // slowloris holding a buffer and a connection) drops the connection (`why=line_timeout`);
+  // complete messages, however slow between them, never do.
+  void watchPartialMessage(bool partial, std::uint64_t complete, std::size_t pending_bytes);
 
   Server::Impl& server_;
   protocol::JsonLimits limits_;
@@ -116,6 +121,10 @@ class Session : public std::enable_shared_from_this<Session> {
   asio::steady_timer state_timer_;
   asio::steady_timer stall_timer_;
   asio::steady_timer write_timer_;
+  asio::steady_timer partial_timer_;
+  bool partial_timer_armed_ = false;
+  std::uint64_t partial_after_ = 0;  // messages complete when the partial one began
+  std::size_t partial_bytes_ = 0;
   bool reading_paused_ = false;  // backpressure: the client is not reading its answers
   std::uint64_t state_generation_ = 0;
   double state_rate_hz_ = 0.0;
@@ -133,9 +142,6 @@ class LineSession final : public Session {
   void writeChunk(const char* data, std::size_t size, bool last) override;
   void closeTransport() override;
 
-  // A line begun and not ended within line_timeout_s (a slowloris holding a buffer and a
-  // connection) drops the connection. Complete lines, however slow between them, never do.
-  void watchHalfSentLine();
   void handleLine(protocol::DecodedLine& line);
 
   tcp::socket socket_;
@@ -144,9 +150,7 @@ class LineSession final : public Session {
   // 16 KiB, left uninitialised: an idle connection costs a few KB of RSS, not the whole buffer,
   // and one read's worth of pipelined requests ties up an I/O thread for less.
   std::array<char, 16 * 1024> buffer_;
-  asio::steady_timer line_timer_;
-  bool line_timer_armed_ = false;
-  std::uint64_t lines_seen_ = 0, line_timer_lines_ = 0;
+  std::uint64_t lines_seen_ = 0;
 };
 
 }  // namespace twinsert::server
