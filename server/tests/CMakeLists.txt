@@ -24,7 +24,7 @@ set_tests_properties(server_python_assembly_job PROPERTIES TIMEOUT 1500
 
 # Load and fault clients (a child server process, paced well-behaved clients, hostile clients),
 # shared by the soak test below and bench/bench_server.cpp.
-add_library(twinsert_loadclient STATIC load/load_client.cpp)
+add_library(twinsert_loadclient STATIC load/load_client.cpp load/host_stall_probe.cpp)
 add_library(twinsert::loadclient ALIAS twinsert_loadclient)
 target_include_directories(twinsert_loadclient PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/load)
 target_link_libraries(twinsert_loadclient PUBLIC twinsert::protocol Threads::Threads PRIVATE twinsert_warnings)

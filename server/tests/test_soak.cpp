@@ -11,6 +11,7 @@
 #include <future>
 #include <thread>
 
+#include "host_stall_probe.hpp"
 #include "load_client.hpp"
 
 #ifndef TWINSERT_SERVER_EXE
@@ -20,7 +21,11 @@
 namespace twinsert::load {
 namespace {
 
-constexpr int kMaxHostMissedCyclesPerJob = 2;
+// A job may miss one cycle the host probe cannot explain, and one for each stall it saw.
+constexpr int kMaxUnexplainedMissedCyclesPerJob = 1;
+// The twin's control period is 8 ms and a cycle's work about 0.2 ms here, so a wake-up later than
+// about 7.8 ms loses a cycle; the probe's 1 ms schedule sees a stall up to 1 ms short.
+constexpr auto kStallThreshold = std::chrono::microseconds(6000);
 
 using namespace std::chrono_literals;
 
@@ -53,6 +58,8 @@ TEST(ServerSoak, JobSucceedsWhileClientsLoadAndAttackTheServer) {
   ServerProcess server(exe, {"--backend", "twin", "--realtime", "--log-level", "warn", "--max-write-queue",
                              std::to_string(kMaxWriteQueue), "--line-timeout", std::to_string(kLineTimeoutS)});
   const auto t_start = Clock::now();
+  // Created at the server's niceness, before the clients lower theirs.
+  const HostStallProbe host(kStallThreshold);
   // The clients stand in for programs on other machines: on this host they must not take the
   // CPU from the server's control loop. Niceness is per thread on Linux and inherited by the
   // threads created after this (the server, already started, keeps its own).
@@ -125,7 +132,9 @@ TEST(ServerSoak, JobSucceedsWhileClientsLoadAndAttackTheServer) {
   } catch (const std::exception& e) {
     job_error = e.what();
   }
-  const double jobs_wall_s = std::chrono::duration<double>(Clock::now() - t_soak).count();
+  const auto t_jobs_end = Clock::now();
+  const double jobs_wall_s = std::chrono::duration<double>(t_jobs_end - t_soak).count();
+  const std::size_t host_stalls = host.stallsBetween(t_soak, t_jobs_end);
   load_stop = true;
   const LoadResult lr = load.get();
   // The hostile clients go on until each has had time to be dropped at least once.
@@ -161,6 +170,9 @@ TEST(ServerSoak, JobSucceedsWhileClientsLoadAndAttackTheServer) {
       static_cast<unsigned long long>(kSeed), records.size(), jobs_wall_s, soak_s,
       state.contains("missed_cycles") ? state["missed_cycles"].dump().c_str() : "?",
       state.contains("cycle") ? state["cycle"].dump().c_str() : "?");
+  std::printf("soak: host probe (%zu CPUs): %zu stalls over %.1f ms during the jobs, longest %.1f ms\n", host.threads(),
+              host_stalls, std::chrono::duration<double, std::milli>(kStallThreshold).count(),
+              std::chrono::duration<double, std::milli>(host.longestBetween(t_soak, t_jobs_end)).count());
   for (const Json& r : records) {
     const Json result = r.value("result", Json::object());
     std::printf("soak: job %s %s, %.2f s, %s cycles, missed_cycles %s\n", r.value("id", "?").c_str(),
@@ -204,12 +216,11 @@ TEST(ServerSoak, JobSucceedsWhileClientsLoadAndAttackTheServer) {
     EXPECT_EQ(r.value("state", ""), "succeeded") << r.dump();
     const Json result = r.value("result", Json::object());
     ASSERT_TRUE(result.contains("missed_cycles")) << r.dump();
-    // The goal is 0. This VM stalls a sleeping thread by up to 7.5 ms now and then, SCHED_FIFO or
-    // not, with no client connected (docs/benchmarks.md, "Server hardening"), so a strict 0 fails
-    // about half the runs whatever the server does. Two a job still catches the server's own
-    // regressions: a request path that blocks the loop (a lock held over I/O, a slow scene.reset)
-    // misses tens to hundreds.
-    EXPECT_LE(result["missed_cycles"].get<int>(), kMaxHostMissedCyclesPerJob)
+    // The goal is 0. This VM stalls every thread now and then, SCHED_FIFO or not, the machine
+    // mostly idle (docs/benchmarks.md, "Server hardening"); the probe counts those stalls, and
+    // each may cost a job one cycle. What is left is the server's own: a request path that
+    // blocks the loop (a lock held over I/O, a slow scene.reset) misses tens to hundreds.
+    EXPECT_LE(result["missed_cycles"].get<int>(), kMaxUnexplainedMissedCyclesPerJob + static_cast<int>(host_stalls))
         << "the control loop missed cycles under load: " << r.dump();
   }
 

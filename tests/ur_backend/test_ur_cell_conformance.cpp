@@ -8,6 +8,11 @@ namespace {
 
 template <ur::ControllerGeneration G>
 struct UrOnEmulator {
+  // The UR protocols carry no sequence number: a PC can answer a package after the next one left
+  // (lock-step's hand-over from idle pacing decides which, as a real PC's latency does).
+  static constexpr int kCommandLatencyCycles = 2;
+  // The gripper is driven over the URCap's socket by UrCell's worker thread, in wall time.
+  static constexpr bool kGripperOnWallClock = true;
   static std::unique_ptr<core::Cell> make() {
     ursim::EmulatorOptions o = emulatorOptions(G);
     // A loaded CI machine can keep the PC from answering for a while; the suite's exact clock

@@ -5,11 +5,20 @@
 //
 //   INSTANTIATE_TYPED_TEST_SUITE_P(MyBackend, CellInterfaceSuite, MyFactory);
 //
+// Two optional members of the factory state what a backend's protocol allows:
+// - `static constexpr int kCommandLatencyCycles` (default 1): the cycles within which a command
+//   shows in the state. The UR protocols carry no sequence number, so a PC can be one package
+//   behind its controller (docs/ur.md): 2 there.
+// - `static constexpr bool kGripperOnWallClock` (default false): the gripper is driven on its own
+//   link in wall time (UR's URCap socket), so its motion is bounded in wall seconds, not in
+//   controller cycles (a lock-step controller clock runs tens of times faster than the wall).
+//
 // Motions are small (≤ 0.1 rad from where the arm stands) so they are safe on a real cell.
 #pragma once
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -18,6 +27,22 @@
 #include "twinsert/core/cell_interface.hpp"
 
 namespace twinsert::core::testing {
+
+template <typename Factory>
+constexpr int commandLatencyCycles() {
+  if constexpr (requires { Factory::kCommandLatencyCycles; })
+    return Factory::kCommandLatencyCycles;
+  else
+    return 1;
+}
+
+template <typename Factory>
+constexpr bool gripperOnWallClock() {
+  if constexpr (requires { Factory::kGripperOnWallClock; })
+    return Factory::kGripperOnWallClock;
+  else
+    return false;
+}
 
 template <typename Factory>
 class CellInterfaceSuite : public ::testing::Test {
@@ -30,6 +55,23 @@ class CellInterfaceSuite : public ::testing::Test {
   }
   void steps(int n) {
     for (int i = 0; i < n; ++i) cell->waitForNextCycle();
+  }
+  // Steps until the arm's gripper stops Moving, from two cycles after a command (when every
+  // backend reports Moving). False if it still moves after `limit_s`: of controller time, or of
+  // wall time where the factory puts the gripper on the wall clock.
+  bool stepUntilGripperSettles(int arm, double limit_s) {
+    const auto wall0 = std::chrono::steady_clock::now();
+    const double t0 = cell->read(arm).time_s;
+    steps(2);
+    for (;;) {
+      cell->waitForNextCycle();
+      const ArmState st = cell->read(arm);
+      if (st.gripper_status != GripperStatus::Moving) return true;
+      const double elapsed_s = gripperOnWallClock<Factory>()
+                                   ? std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count()
+                                   : st.time_s - t0;
+      if (elapsed_s > limit_s) return false;
+    }
   }
   std::unique_ptr<Cell> cell;
   double period = 0.0;
@@ -104,10 +146,15 @@ TYPED_TEST_P(CellInterfaceSuite, StopIsHonouredWithinOneCycle) {
   const ArmState before = c.read(arm);
   ASSERT_GT(std::abs(before.qd[0]), 0.5 * speed);
   ASSERT_TRUE(c.write(arm, ArmCommand::stop()).ok());
-  c.waitForNextCycle();
-  const ArmState after = c.read(arm);
-  // Within one cycle the arm is braking: slower than before and no longer heading for the old target.
-  EXPECT_LT(std::abs(after.qd[0]), std::abs(before.qd[0]));
+  // Within the backend's command latency the arm is braking: slower than before and no longer
+  // heading for the old target.
+  const int latency = commandLatencyCycles<TypeParam>();
+  ArmState after = before;
+  for (int i = 0; i < latency && std::abs(after.qd[0]) >= std::abs(before.qd[0]); ++i) {
+    c.waitForNextCycle();
+    after = c.read(arm);
+  }
+  EXPECT_LT(std::abs(after.qd[0]), std::abs(before.qd[0])) << "not braking within " << latency << " cycles";
   // Braking ends well within half a second and never reverses.
   double prev = std::abs(after.qd[0]);
   for (int i = 0; i < static_cast<int>(0.5 / this->period); ++i) {
@@ -127,17 +174,18 @@ TYPED_TEST_P(CellInterfaceSuite, GripperClosesAndOpens) {
   Cell& c = *this->cell;
   const int arm = 0;
   const ArmLimits lim = c.limits(arm);
+  // At 0.1 m/s the full stroke takes about 0.85 s.
   ASSERT_TRUE(c.write(arm, ArmCommand::gripperTo(lim.gripper_width_max_m, 0.1, 50.0)).ok());
-  this->steps(static_cast<int>(1.5 / this->period));
+  EXPECT_TRUE(this->stepUntilGripperSettles(arm, 1.5));
   EXPECT_NEAR(c.read(arm).gripper_width_m, lim.gripper_width_max_m, 1e-3);
   ASSERT_TRUE(c.write(arm, ArmCommand::gripperTo(0.0, 0.1, 50.0)).ok());
   this->steps(2);
   EXPECT_EQ(c.read(arm).gripper_status, GripperStatus::Moving);
-  this->steps(static_cast<int>(1.5 / this->period));
+  EXPECT_TRUE(this->stepUntilGripperSettles(arm, 1.5 - 2 * this->period));
   EXPECT_NEAR(c.read(arm).gripper_width_m, 0.0, 1e-3);
   EXPECT_EQ(c.read(arm).gripper_status, GripperStatus::AtTarget);  // nothing between the fingers
   ASSERT_TRUE(c.write(arm, ArmCommand::gripperTo(0.04, 0.1, 50.0)).ok());
-  this->steps(static_cast<int>(1.0 / this->period));
+  EXPECT_TRUE(this->stepUntilGripperSettles(arm, 1.0));
   EXPECT_NEAR(c.read(arm).gripper_width_m, 0.04, 1e-3);
   EXPECT_EQ(c.read(arm).gripper_status, GripperStatus::AtTarget);
 }
