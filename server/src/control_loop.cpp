@@ -79,7 +79,6 @@ void ControlLoop::publish(double work_s) {
   next->extra = backend_.extraState();
   max_work_s_ = std::max(max_work_s_, work_s);
   next->max_cycle_work_s = max_work_s_;
-  if (active_) next->active_job = active_->id();
   std::shared_ptr<const CellSnapshot> previous;  // freed after the lock, not under it
   std::lock_guard lock(snapshot_mutex_);
   previous = std::exchange(snapshot_, std::move(next));

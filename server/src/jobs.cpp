@@ -280,6 +280,9 @@ std::shared_ptr<Job> JobStore::takeNext() {
     if (queue_.empty()) return nullptr;
     job = queue_.front();
     queue_.pop_front();
+    // In the same critical section as the state, so that a client that has read "running" from
+    // job.status finds the job as cell.state's active_job.
+    running_id_ = job->id();
     std::lock_guard job_lock(job->mutex_);
     job->record_.state = JobState::Running;
     job->record_.started_at = now();
@@ -288,6 +291,11 @@ std::shared_ptr<Job> JobStore::takeNext() {
   log_.info("job_started", "job", job->id());
   emit(Json{{"event", "state"}, {"job", job->id()}, {"state", "running"}});
   return job;
+}
+
+std::string JobStore::runningJobId() const {
+  std::lock_guard lock(mutex_);
+  return running_id_;
 }
 
 void JobStore::setPhase(const std::shared_ptr<Job>& job, const std::string& phase) {
@@ -301,8 +309,10 @@ void JobStore::setPhase(const std::shared_ptr<Job>& job, const std::string& phas
 void JobStore::finish(const std::shared_ptr<Job>& job, JobState state, Json result, const std::string& message) {
   JobRecord snapshot;
   {
+    std::lock_guard store_lock(mutex_);  // with the state: see takeNext()
     std::lock_guard lock(job->mutex_);
     if (isTerminal(job->record_.state)) return;  // finished once only
+    if (running_id_ == job->id()) running_id_.clear();
     job->record_.state = state;
     job->record_.finished_at = now();
     job->record_.result = std::move(result);

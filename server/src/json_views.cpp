@@ -35,6 +35,8 @@ Json poseJson(const core::Pose& T) {
 
 Json Server::Impl::cellState() const {
   const CellSnapshot s = loop->snapshot();
+  // From the job store, not the loop's snapshot, so that it agrees with job.status.
+  const std::string active_job = jobs->runningJobId();
   Json arms = Json::object();
   for (std::size_t i = 0; i < s.arms.size(); ++i) {
     const core::ArmState& a = s.arms[i];
@@ -52,7 +54,7 @@ Json Server::Impl::cellState() const {
            {"cycle", s.cycle},
            {"missed_cycles", s.missed_cycles},
            {"max_cycle_work_s", s.max_cycle_work_s},
-           {"active_job", s.active_job.empty() ? Json(nullptr) : Json(s.active_job)},
+           {"active_job", active_job.empty() ? Json(nullptr) : Json(active_job)},
            {"arms", arms}};
   if (s.extra.is_object())
     for (const auto& [key, value] : s.extra.items()) out[key] = value;

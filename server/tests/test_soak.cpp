@@ -30,7 +30,7 @@ constexpr auto kStallThreshold = std::chrono::microseconds(6000);
 using namespace std::chrono_literals;
 
 constexpr std::uint64_t kSeed = 15;
-constexpr std::size_t kMaxWriteQueue = 256 * 1024;  // small, so the non-reading client trips it fast
+constexpr std::size_t kMaxWriteQueue = std::size_t{256} * 1024;  // small, so the non-reading client trips it fast
 constexpr int kLineTimeoutS = 2;
 // RSS bound: the server's RSS once the insertion scene is built, plus this much. Measured peak
 // growth under this soak is about 12 MiB (docs/benchmarks.md, "Server hardening"); 100 MiB

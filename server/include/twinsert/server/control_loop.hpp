@@ -29,8 +29,7 @@ struct CellSnapshot {
   bool has_ground_truth = false;
   std::uint64_t missed_cycles = 0;  // since the server started (paced mode only)
   double max_cycle_work_s = 0.0;    // longest compute time of one cycle
-  std::string active_job;
-  Json extra;  // Backend::extraState() (mirror mode's divergence), null for most backends
+  Json extra;                       // Backend::extraState() (mirror mode's divergence), null for most backends
 };
 
 class ControlLoop {

@@ -135,6 +135,9 @@ class JobStore {
 
   // Control loop side.
   std::shared_ptr<Job> takeNext();  // marks it running; nullptr when none queued
+  // The job takeNext() started and finish() has not yet ended; empty when none. It changes in the
+  // same critical section as that job's state, so it agrees with job.status.
+  std::string runningJobId() const;
   void setPhase(const std::shared_ptr<Job>& job, const std::string& phase);
   void finish(const std::shared_ptr<Job>& job, JobState state, Json result, const std::string& message);
   // Shutdown: every queued job becomes interrupted, and later submissions fail (BackendFault).
@@ -174,6 +177,7 @@ class JobStore {
   std::map<std::string, std::shared_ptr<Job>> jobs_;
   std::vector<std::shared_ptr<Job>> order_;
   std::deque<std::shared_ptr<Job>> queue_;
+  std::string running_id_;  // see runningJobId()
   std::uint64_t next_id_ = 1;
   bool closed_ = false;  // after interruptQueued: the server is stopping
   std::map<std::uint64_t, JobListener> listeners_;
