@@ -225,12 +225,29 @@ struct InsertionResult {
   int search_backoffs = 0;  // lifts off a wedge during the search
 };
 
+namespace detail {
+class Search;
+class Insertion;
+class Ease;
+class Retract;
+class YawCommand;
+enum class SurfaceReference : int;
+}  // namespace detail
+
+// Sequences the insertion's phases and enforces the safety limits around them: the linear search
+// to contact, one search (detail::Search: the paper's spiral, the guided spiral or the hop search,
+// by strategy), the insertion (the paper's impedance or the guided seating, then the ease), and a
+// bounded retract on every abort. The force, torque and phase-time limits and the stop are
+// checked here, every cycle, before any phase runs.
 class InsertionController {
  public:
   // `T_tcp_sensor`: the FT300 frame in the TCP frame (from the arm's URDF), to turn the wrench into
   // the world frame. Throws std::invalid_argument for inconsistent parameters.
   InsertionController(const core::ArmKinematics& kinematics, const core::Pose& T_tcp_sensor,
                       const InsertionParameters& params, const InsertionGoal& goal, double control_period_s);
+  ~InsertionController();
+  InsertionController(const InsertionController&) = delete;
+  InsertionController& operator=(const InsertionController&) = delete;
 
   // Latches the start pose from the current state and enters the linear search.
   void start(const core::ArmState& state);
@@ -243,55 +260,34 @@ class InsertionController {
   bool finished() const { return phase_ == Phase::Succeeded || phase_ == Phase::Failed || phase_ == Phase::Stopped; }
   const InsertionResult& result() const { return result_; }
   const std::vector<TraceSample>& trace() const { return trace_; }
-  // Spiral centre and path, exposed for tests of the Rodrigues law.
-  const SpiralPath* spiral() const { return spiral_.get(); }
-  long spiralIndex() const { return spiral_index_; }
+  // The paper's spiral and its current index, exposed for tests of the Rodrigues law (null and 0
+  // before the contact, and for the guided searches).
+  const SpiralPath* spiral() const;
+  long spiralIndex() const;
 
  private:
   void enter(Phase p, double t);
-  // Enters the impedance phase from the commanded pose, with the seat detector started at `depth`.
+  // Enters the strategy's insertion from the commanded pose, at `depth`.
   void enterImpedance(double t, double depth);
   void abort(AbortReason reason, const std::string& message, double t);
   core::ArmCommand commandTo(const Eigen::Vector3d& p_world, const core::ArmState& state);
   double travel(const Eigen::Vector3d& p) const { return (p - p_start_).dot(v_); }
-  double retract_bound_s_ = 0.0;  // s from the abort; set when a retract begins
   void stepLinear(const core::ArmState& s, double t, double depth, double axial_force);
-  void stepSpiral(double t, double depth, double axial_force, const Eigen::Vector3d& force);
-  void stepGuidedSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force,
-                        const Eigen::Vector3d& force);
+  // The contact: makes the strategy's search there and enters it.
+  void startSearch(double t);
+  void stepSearch(double t, const Eigen::Vector3d& p, double depth, double axial_force, const Eigen::Vector3d& force);
   void stepImpedance(double t, double depth, double axial_force, const Eigen::Vector3d& force);
-  // Straight back out along the axis, then across to the start; bounded by retract_bound_s_.
+  // Straight back out along the axis, then across to the start; bounded.
   void stepRetract(double t, const Eigen::Vector3d& p, const Eigen::Vector3d& force);
-  // The sliding search's running height and its dips (dipped_, dip_since_).
-  void trackSearchHeight(double t, double depth);
   // The insertion stalled near the surface after a find that was not one (see the source).
   bool falseFind(double t, double depth) const;
-  // Back to the search where it left off; false when the spiral cannot take over without a jump.
+  // Back to the search where it left off; false when the search cannot take over without a jump.
   bool resumeSearch(double t);
   // In: ease the push first when ease_time_s > 0, else succeed now.
   void reachedDepth(double t);
-  void stepEase(double t, double axial_force);
   bool guided() const { return params_.strategy == Strategy::Guided; }
-  bool hopping() const { return guided() && params_.hop_lift_m > 0.0; }
-  // One cycle of the hop search (after the found, radius and timeout checks).
-  void stepHop(double t, const Eigen::Vector3d& p, double depth, double axial_force);
-  void startYawProbe();                 // the next yaw probe at the current find, or back to the spiral
-  Eigen::Vector3d guidedPoint() const;  // the guided spiral's point at (guided_theta_, guided_radius_)
-  enum class HopStage { Lift, Move, Descend };
-  HopStage hop_stage_ = HopStage::Lift;
-  double hop_face_axial_ = 0.0;    // axial command offset of the last face contact
-  double hop_face_depth_ = 0.0;    // running measured depth of the face contacts
-  double hop_moved_ = 0.0;         // path length moved in this hop
-  int hop_probe_ = 0;              // yaw probes done at the current find (0: none pending)
-  double hop_probe_yaw_ = 0.0;     // the yaw at the find the probes turn from
-  double hop_pass_yaw_ = 0.0;      // the pass's angle, restored after the probes
-  bool hop_probing_ = false;       // this hop lands on the same spot, turned
-  bool hop_turn_pending_ = false;  // a turn to hop_turn_target_ starts once in the air
-  double hop_turn_target_ = 0.0;
-  double hop_search_t0_ = 0.0;  // when the hop search began (its timeout spans the returns)
-
-  // Turns the commanded orientation with the torque about v (yaw compliance); no-op when off.
-  void complyYaw(const Eigen::Vector3d& torque_world_at_tcp);
+  // The search's counters into the result.
+  void recordSearch();
 
   core::ArmKinematics kinematics_;
   Eigen::Matrix3d R_tcp_sensor_;
@@ -306,55 +302,14 @@ class InsertionController {
   double t0_ = 0.0, phase_t0_ = 0.0;
   Eigen::Vector3d p_start_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d R_start_ = Eigen::Matrix3d::Identity();
-  double yaw_cmd_ = 0.0;          // commanded turn about v from R_start_
-  double ease_since_ = -1.0;      // when the push began to ease; < 0: not easing
-  double yaw_slew_target_ = 0.0;  // the yaw search's next angle, approached at kYawSlewRadPerS
-  bool yaw_slewing_ = false;
-  // Between yaw-search passes the command glides back to the spiral's start at kPassReturnSpeed.
-  bool pass_transition_ = false;
-  bool backed_off_ = false;  // lifted off a wedge; rearmed once the force has fallen
-  void clampLateralOffset(const Eigen::Vector3d& reference);
-  // The search's lateral admittance: offset += gain × force × dt, at most spiral_lateral_max_speed_mps.
-  void followLateralForce(double gain_mps_per_n, const Eigen::Vector3d& force_beyond_band);
-  void backOffIfWedged(double force_norm);
-  Eigen::Vector3d transition_point_ = Eigen::Vector3d::Zero();
-  // Moves transition_point_ towards `target` at kPassReturnSpeed; true once there.
-  bool glideTowards(const Eigen::Vector3d& target);
-  // One cycle of the glide to the next pass's start point (ends the transition once there and
-  // turned), with the search's axial preload held.
-  void glideStep(const Eigen::Vector3d& pass_start, double axial_force);
-  std::string passesText() const;  // " (N passes)" for the hole-not-found message
-  // The search's end: the force gone and the part sunk, or (hole_found_depth_m) sunk deep enough.
-  bool holeFound(double depth, double axial_force) const;
-  bool dipHold(double t) const;  // the search waits in a dip (spiral_dip_hold_s)
-  // The search's axial admittance: keeps spiral_push_force_n, within its travel bounds.
-  void holdPreload(double axial_force);
-  // Starts the next yaw-search pass; false when the angles are used up.
-  bool nextYawPass();
+  std::unique_ptr<detail::YawCommand> yaw_;       // the turn about v (yaw compliance, the search's slews)
+  std::unique_ptr<detail::Search> search_;        // from the contact on; null before and when none ran
+  std::unique_ptr<detail::Insertion> insertion_;  // from the find on
+  std::unique_ptr<detail::Ease> ease_;            // once in, when ease_time_s > 0
+  std::unique_ptr<detail::Retract> retract_;      // after an abort that can back out
   Eigen::Vector3d p_cmd_ = Eigen::Vector3d::Zero();
-  double contact_travel_ = 0.0;  // travel along v at the surface: measured at contact, else nominal
-  // Where contact_travel_ comes from: a contact at the surface, or the nominal surface when the
-  // part was found already in the hole (no contact before it: AssumedFree; contact below the
-  // surface: AssumedInHole).
-  enum class SurfaceReference { Measured, AssumedFree, AssumedInHole };
-  SurfaceReference surface_ = SurfaceReference::Measured;
-  std::unique_ptr<SpiralPath> spiral_;
-  long spiral_index_ = 0;
-  double spiral_clock_ = 0.0;
-  double spiral_axial_ = 0.0;   // admittance-held axial offset during the spiral
-  double spiral_height_ = 0.0;  // running depth of the search while not dipped (NaN: not yet measured)
-  double dip_since_ = -1.0;     // when the current dip began; < 0: not in a dip
-  bool dipped_ = false;
-  // Guided search: the spiral's angle and radius, advanced at a constant path speed.
-  double guided_theta_ = 0.0, guided_radius_ = 0.0;
-  double guided_feed_ = 0.0;  // guided insertion: feed-forward travel along v since the phase began
-  bool guided_feed_backed_off_ = false;
-  int guided_resumes_ = 0;  // returns from the insertion to the search (false finds), both strategies
-  Eigen::Vector3d search_centre_ = Eigen::Vector3d::Zero(), guided_u_ = Eigen::Vector3d::Zero();
-  Eigen::Vector3d spiral_lateral_ = Eigen::Vector3d::Zero();  // admittance offset in the plane
-  double seat_depth_ = 0.0, seat_since_ = 0.0;
-  ImpedanceFilter impedance_;
-  Eigen::Vector3d impedance_origin_ = Eigen::Vector3d::Zero();
+  double contact_travel_ = 0.0;         // travel along v at the surface: measured at contact, else nominal
+  detail::SurfaceReference surface_{};  // where contact_travel_ comes from
   InsertionResult result_;
   std::vector<TraceSample> trace_;
 };
