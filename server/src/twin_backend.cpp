@@ -163,7 +163,7 @@ class TwinBackend final : public Backend {
       task.arm = arm;
       twin::SceneErrors se;
       if (auto e = p.optionalObject("scene_errors")) {
-        e->allowOnly({"hole_offset_m", "hole_yaw_rad", "hole_tilt_rad", "grasp_offset_m"});
+        e->allowOnly({"hole_offset_m", "hole_yaw_rad", "hole_tilt_rad", "grasp_offset_m", "grasp_turn_rad"});
         auto pair = [&](const char* key, double limit) {
           if (!e->has(key)) return Eigen::Vector2d::Zero().eval();
           const std::vector<double> v = e->numberArray(key, 2, -limit, limit);
@@ -172,6 +172,9 @@ class TwinBackend final : public Backend {
         se.hole_offset_m = pair("hole_offset_m", 0.01);
         se.hole_tilt_rad = pair("hole_tilt_rad", 0.1);
         se.grasp_offset_m = pair("grasp_offset_m", 0.005);
+        const Eigen::Vector2d turn = pair("grasp_turn_rad", 0.26);
+        se.grasp_turn_approach_rad = turn.x();
+        se.grasp_turn_closing_rad = turn.y();
         se.hole_yaw_rad = e->optionalNumber("hole_yaw_rad", -0.2, 0.2).value_or(0.0);
       }
       twin::InsertionScene scene;
@@ -213,7 +216,8 @@ class TwinBackend final : public Backend {
   static SceneAssembly sceneAssembly(std::shared_ptr<const twin::InsertionTask> task, bool insertion_scenario) {
     core::Pose T_pre = task->T_assembly_mating_assembled;
     T_pre.translation() -= task->insertion_direction_assembly.normalized() * task->pre_assembly_offset_m;
-    return SceneAssembly{task->name, task->mating.name, task->assembly.name, task, T_pre, insertion_scenario};
+    return SceneAssembly{task->name, task->mating.name, task->assembly.name, std::move(task),
+                         T_pre,      insertion_scenario};
   }
   std::optional<SceneAssembly> scene_assembly_;
   // Analysed assemblies for the table scenario's pose sampling (grasps, placements).

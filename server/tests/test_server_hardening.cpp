@@ -144,6 +144,31 @@ TEST(ServerHardening, AssemblyNamesNeverBecomePaths) {
   EXPECT_TRUE(c.call("scene.reset", {{"scenario", "empty"}}).contains("result"));
 }
 
+// The insertion scene's errors are bounded; one out of its bound is refused naming it and leaves
+// the scene as it was, and one inside builds the scene.
+TEST(ServerHardening, InsertionSceneErrorsOutOfBoundsAreRefusedByName) {
+  if (!haveTwin()) GTEST_SKIP() << "twin not in this build";
+  Logger log(LogLevel::Off);
+  Server server(twinOptions(), log);
+  ServerThread running(server);
+  LineClient c(server.port(), 30);
+  for (const auto& [key, value] : std::vector<std::pair<std::string, Json>>{{"grasp_turn_rad", {0.3, 0.0}},
+                                                                            {"grasp_turn_rad", {0.0}},
+                                                                            {"grasp_offset_m", {0.0, 0.006}},
+                                                                            {"hole_yaw_rad", 0.25}}) {
+    const Json r =
+        c.call("scene.reset", {{"scenario", "insertion"}, {"assembly", "usb_a"}, {"scene_errors", {{key, value}}}});
+    ASSERT_TRUE(r.contains("error")) << key << " " << r.dump();
+    EXPECT_EQ(LineClient::code(r), -32602) << r.dump();
+    EXPECT_NE(r["error"]["data"]["field"].get<std::string>().find(key), std::string::npos) << r.dump();
+    EXPECT_TRUE(c.call("cell.state")["result"]["parts"].empty()) << "a refused scene changes nothing";
+  }
+  const Json ok =
+      c.call("scene.reset",
+             {{"scenario", "insertion"}, {"assembly", "usb_a"}, {"scene_errors", {{"grasp_turn_rad", {0.03, -0.02}}}}});
+  EXPECT_TRUE(ok.contains("result")) << ok.dump();
+}
+
 TEST(ServerHardening, InsertRefusesToStartAwayFromThePreAssemblyPose) {
   if (!haveTwin()) GTEST_SKIP() << "twin not in this build";
   Logger log(LogLevel::Off);

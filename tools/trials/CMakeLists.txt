@@ -1,8 +1,8 @@
 # Seeded insertion trials on the twin (issue 5's trial benchmark) and the twinsert-trials CLI.
 add_library(twinsert_insertion_trials src/insertion_trials.cpp)
 target_include_directories(twinsert_insertion_trials PUBLIC include)
-target_link_libraries(twinsert_insertion_trials PUBLIC twinsert::twin twinsert::compliance
-                      PRIVATE twinsert_warnings nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(twinsert_insertion_trials PUBLIC twinsert::twin twinsert::compliance nlohmann_json::nlohmann_json
+                      PRIVATE twinsert_warnings Threads::Threads)
 
 add_executable(twinsert-trials src/main.cpp)
 target_link_libraries(twinsert-trials PRIVATE twinsert_insertion_trials twinsert_warnings nlohmann_json::nlohmann_json)

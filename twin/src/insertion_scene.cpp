@@ -5,8 +5,8 @@
 #include <limits>
 #include <stdexcept>
 
-#include "twinsert/twin/part_spec.hpp"
 #include "twinsert/twin/builtin_parts.hpp"
+#include "twinsert/twin/part_spec.hpp"
 
 namespace twinsert::twin {
 
@@ -235,7 +235,9 @@ InsertionScene setUpInsertionScene(TwinCell& cell, const InsertionTask& task, co
   // The part between the open fingers with the grasp offset, then close: the grasp forms where the
   // part actually is.
   core::driveGripper(cell, scene.arm, {std::min(task.grasp_width_m + 0.002, desc.jaw_max_width), 0.15, 60.0}, 2.0);
-  const Pose offset(Eigen::Translation3d(e.grasp_offset_m.x(), 0.0, e.grasp_offset_m.y()));
+  const Pose offset = Eigen::Translation3d(e.grasp_offset_m.x(), 0.0, e.grasp_offset_m.y()) *
+                      Eigen::AngleAxisd(e.grasp_turn_approach_rad, Eigen::Vector3d::UnitZ()) *
+                      Eigen::AngleAxisd(e.grasp_turn_closing_rad, Eigen::Vector3d::UnitY());
   scene.mating_body = cell.addPart(task.mating, cell.trueTcpPose(scene.arm) * offset * task.T_mating_tcp.inverse());
   scene.grasped =
       core::driveGripper(cell, scene.arm, {0.0, 0.15, 60.0}, 1.0) == core::GripperStatus::StoppedOnObjectClosing;

@@ -296,6 +296,12 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
   if (!(config_.protective_stop_window_s >= 0.0 && config_.protective_stop_window_s <= 0.1)) {
     throw std::invalid_argument("TwinConfig: protective_stop_window_s must be in [0, 0.1]");
   }
+  for (const auto& [name, delta] : config_.errors.base_error_by_arm) {
+    if (cell_.armIndex(name) < 0)
+      throw std::invalid_argument("TwinConfig: errors.base_error_by_arm names arm '" + name + "', not in the cell");
+    if (!delta.matrix().allFinite())
+      throw std::invalid_argument("TwinConfig: errors.base_error_by_arm['" + name + "'] is not finite");
+  }
   Impl& w = *impl_;
   w.substeps = static_cast<int>(std::round(ratio));
   w.rng_placement.seed(splitmix64(config_.seed ^ 0x1001));
@@ -368,6 +374,9 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
     if (dr.norm() > 0.0) delta.linear() = Eigen::AngleAxisd(dr.norm(), dr.normalized()).toRotationMatrix();
     delta.translation() = dp;
     arm.T_world_base_true = d.T_world_base * delta;
+    if (const auto given = config_.errors.base_error_by_arm.find(d.name);
+        given != config_.errors.base_error_by_arm.end())
+      arm.T_world_base_true = arm.T_world_base_true * given->second;
 
     for (int i = 0; i < 6; ++i) arm.q_index[i] = model.joint(d.arm_joints[static_cast<size_t>(i)]).actuated_index;
     const core::Joint& fj = model.joint(d.finger_joint);
@@ -383,10 +392,8 @@ TwinCell::TwinCell(const core::CellDescription& cell, const TwinConfig& config)
     std::vector<bool> tool(model.links().size(), false);
     for (size_t l = 0; l < model.links().size(); ++l) {
       const core::Link& link = model.links()[l];
-      if (static_cast<int>(l) == arm.gripper_link)
-        tool[l] = true;
-      else if (link.parent_joint >= 0 && tool[model.joints()[link.parent_joint].parent_link])
-        tool[l] = true;
+      tool[l] = static_cast<int>(l) == arm.gripper_link ||
+                (link.parent_joint >= 0 && tool[model.joints()[link.parent_joint].parent_link]);
       if (tool[l] && link.inertial) arm.tool_links.push_back(static_cast<int>(l));
     }
     arm.tool_com_prev.assign(arm.tool_links.size(), Eigen::Vector3d::Zero());

@@ -9,8 +9,8 @@
 #include <numbers>
 
 #include "twin_test_util.hpp"
-#include "twinsert/twin/part_spec.hpp"
 #include "twinsert/twin/builtin_parts.hpp"
+#include "twinsert/twin/part_spec.hpp"
 
 namespace twinsert::twin {
 namespace {
@@ -519,6 +519,33 @@ TEST(TwinPhysics, ProtectiveStopWindowIsValidated) {
   TwinConfig single;
   single.protective_stop_window_s = 0.0;
   EXPECT_NO_THROW(TwinCell(loadTestCell(), single));
+}
+
+// A given base calibration error moves the arm's true base (the physics) and not what read()'s
+// joints give through the calibrated kinematics: the true TCP is off by exactly that motion.
+TEST(TwinPhysics, GivenBaseErrorMovesTheTrueArmNotItsCalibratedKinematics) {
+  TwinConfig cfg;
+  const Pose delta = Eigen::Translation3d(0.001, -0.0005, 0.0008) *
+                     Eigen::AngleAxisd(0.2 * M_PI / 180.0, Eigen::Vector3d(1.0, 2.0, -1.0).normalized());
+  cfg.errors.base_error_by_arm["right"] = delta;
+  TwinCell cell(loadTestCell(), cfg);
+  const int arm = cell.armIndex("right");
+  const core::ArmDescription& desc = cell.cellDescription().arm("right");
+  EXPECT_TRUE(cell.trueBasePose(arm).isApprox(desc.T_world_base * delta, 1e-12));
+  const Pose believed = desc.kinematics().tcpInWorld(cell.read(arm).q);
+  const Pose expected_true = desc.T_world_base * delta * desc.T_world_base.inverse() * believed;
+  EXPECT_LT((cell.trueTcpPose(arm).translation() - expected_true.translation()).norm(), 1e-9);
+  EXPECT_GT((cell.trueTcpPose(arm).translation() - believed.translation()).norm(), 5e-4);
+  const int left = cell.armIndex("left");
+  EXPECT_TRUE(cell.trueBasePose(left).isApprox(cell.cellDescription().arm("left").T_world_base, 1e-15))
+      << "the other arm keeps its calibrated base";
+
+  TwinConfig unknown;
+  unknown.errors.base_error_by_arm["middle"] = delta;
+  EXPECT_THROW(TwinCell(loadTestCell(), unknown), std::invalid_argument);
+  TwinConfig nan;
+  nan.errors.base_error_by_arm["right"] = Pose(Eigen::Translation3d(std::nan(""), 0.0, 0.0));
+  EXPECT_THROW(TwinCell(loadTestCell(), nan), std::invalid_argument);
 }
 
 }  // namespace

@@ -42,7 +42,42 @@ TrialSample sampleTrial(const TrialErrorModel& m, std::uint64_t seed) {
   e.hole_tilt_rad = Eigen::Vector2d(std::cos(tilt_axis), std::sin(tilt_axis)) * tilt;
   e.grasp_offset_m = Eigen::Vector2d(unit(rng), unit(rng)) * m.grasp_offset_max_m;
   s.friction = m.friction_min + 0.5 * (unit(rng) + 1.0) * (m.friction_max - m.friction_min);
+  // Drawn after the standard model's errors, so that those stay the same for a seed.
+  const Eigen::Vector3d dp(unit(rng), unit(rng), unit(rng));
+  const Eigen::Vector3d dr(unit(rng), unit(rng), unit(rng));
+  s.base_error.translation() = dp * m.base_position_max_m;
+  const Eigen::Vector3d r = dr * m.base_rotation_max_rad;
+  if (r.norm() > 0.0) s.base_error.linear() = Eigen::AngleAxisd(r.norm(), r.normalized()).toRotationMatrix();
+  e.grasp_turn_approach_rad = unit(rng) * m.grasp_turn_approach_max_rad;
+  e.grasp_turn_closing_rad = unit(rng) * m.grasp_turn_closing_max_rad;
   return s;
+}
+
+TrialErrorModel standardErrorModel() { return {}; }
+
+nlohmann::json errorModelToJson(const TrialErrorModel& m) {
+  const double deg = 180.0 / M_PI;
+  return {{"hole_sigma_mm", m.hole_position_sigma_m * 1e3},
+          {"hole_max_mm", m.hole_position_max_m * 1e3},
+          {"hole_bias_mm", {m.hole_position_bias_m.x() * 1e3, m.hole_position_bias_m.y() * 1e3}},
+          {"yaw_max_deg", m.hole_yaw_max_rad * deg},
+          {"tilt_max_deg", m.hole_tilt_max_rad * deg},
+          {"grasp_offset_max_mm", m.grasp_offset_max_m * 1e3},
+          {"friction_min", m.friction_min},
+          {"friction_max", m.friction_max},
+          {"base_position_max_mm", m.base_position_max_m * 1e3},
+          {"base_rotation_max_deg", m.base_rotation_max_rad * deg},
+          {"grasp_turn_approach_max_deg", m.grasp_turn_approach_max_rad * deg},
+          {"grasp_turn_closing_max_deg", m.grasp_turn_closing_max_rad * deg},
+          {"sensor_noise", m.sensor_noise}};
+}
+
+TrialErrorModel widenedErrorModel() {
+  TrialErrorModel m;
+  m.base_position_max_m = 0.001;
+  m.base_rotation_max_rad = 0.2 * M_PI / 180.0;
+  m.grasp_turn_approach_max_rad = 2.0 * M_PI / 180.0;
+  return m;
 }
 
 void setTrialError(TrialErrorModel& m, const std::string& name, const std::string& value) {
@@ -69,13 +104,23 @@ void setTrialError(TrialErrorModel& m, const std::string& name, const std::strin
     m.hole_tilt_max_rad = v * deg;
   } else if (name == "grasp_offset_max_mm") {
     m.grasp_offset_max_m = v * 1e-3;
+  } else if (name == "base_position_max_mm") {
+    if (v > 10.0) throw std::invalid_argument(name + ": at most 10, got " + value);
+    m.base_position_max_m = v * 1e-3;
+  } else if (name == "base_rotation_max_deg") {
+    if (v > 5.0) throw std::invalid_argument(name + ": at most 5, got " + value);
+    m.base_rotation_max_rad = v * deg;
+  } else if (name == "grasp_turn_approach_max_deg" || name == "grasp_turn_closing_max_deg") {
+    if (v > 15.0) throw std::invalid_argument(name + ": at most 15, got " + value);
+    (name == "grasp_turn_approach_max_deg" ? m.grasp_turn_approach_max_rad : m.grasp_turn_closing_max_rad) = v * deg;
   } else if (name == "friction_min" || name == "friction_max") {
     if (v > 2.0) throw std::invalid_argument(name + ": at most 2, got " + value);
     (name == "friction_min" ? m.friction_min : m.friction_max) = v;
   } else {
     throw std::invalid_argument("unknown error name '" + name +
                                 "' (known: hole_sigma_mm, hole_max_mm, yaw_max_deg, tilt_max_deg, "
-                                "grasp_offset_max_mm, friction_min, friction_max)");
+                                "grasp_offset_max_mm, friction_min, friction_max, base_position_max_mm, "
+                                "base_rotation_max_deg, grasp_turn_approach_max_deg, grasp_turn_closing_max_deg)");
   }
 }
 
@@ -89,6 +134,7 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
   twin::TwinConfig cfg = options.twin;
   cfg.seed = seed;
   cfg.part_friction = s.friction;
+  cfg.errors.base_error_by_arm[task.arm] = s.base_error;
   if (!options.errors.sensor_noise) {
     cfg.ft_sensor.force_noise_sigma_n = 0.0;
     cfg.ft_sensor.torque_noise_sigma_nm = 0.0;
@@ -100,6 +146,13 @@ TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTas
   if (!scene.grasped) {
     out.failure = "grasp_failed";
     return out;
+  }
+  {
+    // What the insertion is handed (ground truth): the mating part against its assembled pose.
+    const core::Pose T_rel = twin.truePartPose(scene.assembly_body).inverse() * twin.truePartPose(scene.mating_body);
+    out.start_lateral_error_m = twin::evaluateInsertion(task, T_rel).lateral_error_m;
+    out.start_rotation_error_rad =
+        Eigen::AngleAxisd(T_rel.linear().transpose() * task.T_assembly_mating_assembled.linear()).angle();
   }
   twin.resetMaxPenetration();
 
@@ -252,6 +305,16 @@ std::string summaryToJson(const std::string& task, const std::string& strategy, 
           {o.sample.scene.hole_tilt_rad.x() * 180.0 / M_PI, o.sample.scene.hole_tilt_rad.y() * 180.0 / M_PI}},
          {"grasp_offset_mm", {o.sample.scene.grasp_offset_m.x() * 1e3, o.sample.scene.grasp_offset_m.y() * 1e3}},
          {"friction", o.sample.friction},
+         {"base_error",
+          {{"position_mm",
+            {o.sample.base_error.translation().x() * 1e3, o.sample.base_error.translation().y() * 1e3,
+             o.sample.base_error.translation().z() * 1e3}},
+           {"rotation_deg", Eigen::AngleAxisd(o.sample.base_error.linear()).angle() * 180.0 / M_PI}}},
+         {"start_lateral_error_mm", o.start_lateral_error_m * 1e3},
+         {"start_rotation_error_deg", o.start_rotation_error_rad * 180.0 / M_PI},
+         {"grasp_turn_deg",
+          {o.sample.scene.grasp_turn_approach_rad * 180.0 / M_PI,
+           o.sample.scene.grasp_turn_closing_rad * 180.0 / M_PI}},
          {"time_s",
           {{"linear", o.controller.phase_time_s[0]},
            {"spiral", o.controller.phase_time_s[1]},

@@ -20,25 +20,30 @@
 namespace {
 
 int usage(const std::string& why) {
-  std::cerr << "twinsert-trials: " << why << "\n"
-            << "usage: twinsert-trials --assembly NAME [--strategy paper|guided|paper,guided] [--trials N] [--seed S]\n"
-            << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--no-release] "
-               "[--trace-csv FILE]\n"
-            << "                       [--params-file FILE | --no-params-file] [--hole-offset-mm X,Y]\n"
-            << "                       [--contact-model features|compound]\n"
-            << "                       [--param NAME=VALUE ...]   (insertion parameters, e.g. spiral_pitch_m=0.0004)\n"
-            << "                       [--error NAME=VALUE ...]   (the sampled error model, e.g. yaw_max_deg=0)\n"
-            << "several strategies run on the same seeds and are compared side by side\n"
-            << "--params-file defaults to assets/compliance/NAME.json when it exists; --param applies after it\n"
-            << "--trace-csv writes the controller trace of the first trial (seed S); with several strategies\n"
-            << "            one file each, the strategy's name before the extension\n"
-            << "--error names: hole_sigma_mm (1), hole_max_mm (3), yaw_max_deg (2), tilt_max_deg (1),\n"
-            << "               grasp_offset_max_mm (1), friction_min (0.3), friction_max (0.8)\n"
-            << "--no-release takes the ground truth with the part still in the hand (default: the gripper\n"
-            << "             opens after a successful insertion and the part settles first)\n"
-            << "--contact-model: the twin's mating contacts from their compounds of convex pieces (the\n"
-            << "                 reference, the default) or from the parts' features (docs/twin.md)\n"
-            << "assemblies: square_peg and those under assets/parts\n";
+  std::cerr
+      << "twinsert-trials: " << why << "\n"
+      << "usage: twinsert-trials --assembly NAME [--strategy paper|guided|paper,guided] [--trials N] [--seed S]\n"
+      << "                       [--json OUT] [--threads T] [--cell FILE] [--no-noise] [--no-release] "
+         "[--trace-csv FILE]\n"
+      << "                       [--params-file FILE | --no-params-file] [--hole-offset-mm X,Y]\n"
+      << "                       [--contact-model features|compound]\n"
+      << "                       [--param NAME=VALUE ...]   (insertion parameters, e.g. spiral_pitch_m=0.0004)\n"
+      << "                       [--error-model standard|widened] [--error NAME=VALUE ...]   (the sampled errors, "
+         "e.g.\n"
+         "                                                    yaw_max_deg=0, on the named model)\n"
+      << "several strategies run on the same seeds and are compared side by side\n"
+      << "--params-file defaults to assets/compliance/NAME.json when it exists; --param applies after it\n"
+      << "--trace-csv writes the controller trace of the first trial (seed S); with several strategies\n"
+      << "            one file each, the strategy's name before the extension\n"
+      << "--error names: hole_sigma_mm (1), hole_max_mm (3), yaw_max_deg (2), tilt_max_deg (1),\n"
+      << "               grasp_offset_max_mm (1), friction_min (0.3), friction_max (0.8),\n"
+      << "               base_position_max_mm (0), base_rotation_max_deg (0), grasp_turn_approach_max_deg (0),\n"
+      << "               grasp_turn_closing_max_deg (0); widened: base 1 mm, 0.2 deg; grasp turn 2 deg (approach)\n"
+      << "--no-release takes the ground truth with the part still in the hand (default: the gripper\n"
+      << "             opens after a successful insertion and the part settles first)\n"
+      << "--contact-model: the twin's mating contacts from their compounds of convex pieces (the\n"
+      << "                 reference, the default) or from the parts' features (docs/twin.md)\n"
+      << "assemblies: square_peg and those under assets/parts\n";
   return 2;
 }
 
@@ -53,8 +58,7 @@ int main(int argc, char** argv) {
       {"--threads", std::to_string(std::max(1u, std::thread::hardware_concurrency()))},
       {"--cell", std::string(TWINSERT_ASSETS_DIR) + "/cells/dual_ur3.json"}};
   bool noise = true, use_params_file = true, release = true;
-  std::vector<std::pair<std::string, std::string>> overrides;
-  trials::TrialErrorModel error_model;
+  std::vector<std::pair<std::string, std::string>> overrides, error_overrides;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--no-noise") {
@@ -80,22 +84,39 @@ int main(int argc, char** argv) {
       const std::string kv = i + 1 < argc ? argv[++i] : "";
       const auto eq = kv.find('=');
       if (eq == std::string::npos || eq == 0) return usage("--error takes NAME=VALUE, got '" + kv + "'");
-      try {
-        trials::setTrialError(error_model, kv.substr(0, eq), kv.substr(eq + 1));
-      } catch (const std::invalid_argument& e) {
-        return usage(std::string("--error ") + e.what());
-      }
+      error_overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
       continue;
     }
-    if (a == "--help" || a == "-h") return usage("runs seeded insertion trials on the twin") == 2 ? 0 : 0;
+    if (a == "--help" || a == "-h") {
+      usage("runs seeded insertion trials on the twin");
+      return 0;
+    }
     if (a.rfind("--", 0) != 0 || i + 1 >= argc) return usage("unexpected argument '" + a + "'");
     if (a != "--assembly" && a != "--strategy" && a != "--trials" && a != "--seed" && a != "--json" &&
         a != "--threads" && a != "--cell" && a != "--trace-csv" && a != "--params-file" && a != "--hole-offset-mm" &&
-        a != "--contact-model")
+        a != "--contact-model" && a != "--error-model")
       return usage("unknown option '" + a + "'");
     opt[a] = argv[++i];
   }
   if (!opt.count("--assembly")) return usage("--assembly is required");
+  // The named model first, then each --error on it, whatever their order on the line.
+  trials::TrialErrorModel error_model;
+  if (opt.count("--error-model")) {
+    if (opt["--error-model"] == "standard") {
+      error_model = trials::standardErrorModel();
+    } else if (opt["--error-model"] == "widened") {
+      error_model = trials::widenedErrorModel();
+    } else {
+      return usage("--error-model takes standard or widened, not '" + opt["--error-model"] + "'");
+    }
+  }
+  for (const auto& [name, value] : error_overrides) {
+    try {
+      trials::setTrialError(error_model, name, value);
+    } catch (const std::invalid_argument& e) {
+      return usage(std::string("--error ") + e.what());
+    }
+  }
   twin::ContactModel contact_model = twin::TwinConfig{}.contact_model;
   if (opt.count("--contact-model")) {
     if (opt["--contact-model"] == "compound") {
@@ -232,6 +253,7 @@ int main(int argc, char** argv) {
         p[c.name] = compliance::choiceInsertionParameter(options.params, c.name);
       j["parameters"] = p;
       j["parameter_file"] = params_file;
+      j["error_model"] = trials::errorModelToJson(options.errors);
       j["seeds"] = {seed, seed + static_cast<unsigned long long>(trials) - 1};
       report.push_back(j);
     }

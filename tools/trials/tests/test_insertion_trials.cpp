@@ -44,6 +44,51 @@ TEST(InsertionTrials, SamplesAreSeededAndInsideTheirBounds) {
   EXPECT_NE(sampleTrial(m, 1).scene.hole_offset_m, sampleTrial(m, 2).scene.hole_offset_m);
 }
 
+// The widened model draws its new errors after the standard ones: a seed's standard errors are the
+// same in both models (old figures stay comparable), and the new ones stay inside their bounds.
+TEST(InsertionTrials, WidenedModelKeepsTheStandardDrawsAndBoundsItsOwn) {
+  const TrialErrorModel standard = standardErrorModel(), widened = widenedErrorModel();
+  EXPECT_DOUBLE_EQ(widened.base_position_max_m, 0.001);
+  EXPECT_NEAR(widened.base_rotation_max_rad, 0.2 * M_PI / 180.0, 1e-15);
+  EXPECT_NEAR(widened.grasp_turn_approach_max_rad, 2.0 * M_PI / 180.0, 1e-15);
+  bool some_turn = false;
+  for (std::uint64_t seed = 1; seed < 200; ++seed) {
+    const TrialSample a = sampleTrial(standard, seed), b = sampleTrial(widened, seed);
+    EXPECT_EQ(a.scene.hole_offset_m, b.scene.hole_offset_m);
+    EXPECT_EQ(a.scene.hole_yaw_rad, b.scene.hole_yaw_rad);
+    EXPECT_EQ(a.scene.hole_tilt_rad, b.scene.hole_tilt_rad);
+    EXPECT_EQ(a.scene.grasp_offset_m, b.scene.grasp_offset_m);
+    EXPECT_EQ(a.friction, b.friction);
+    EXPECT_TRUE(a.base_error.isApprox(core::Pose::Identity(), 0.0)) << "standard: no base error";
+    EXPECT_EQ(a.scene.grasp_turn_approach_rad, 0.0);
+    EXPECT_LE(b.base_error.translation().cwiseAbs().maxCoeff(), widened.base_position_max_m);
+    EXPECT_LE(Eigen::AngleAxisd(b.base_error.linear()).angle(), std::sqrt(3.0) * widened.base_rotation_max_rad + 1e-12);
+    EXPECT_LE(std::abs(b.scene.grasp_turn_approach_rad), widened.grasp_turn_approach_max_rad);
+    EXPECT_EQ(b.scene.grasp_turn_closing_rad, 0.0);
+    some_turn = some_turn || std::abs(b.scene.grasp_turn_approach_rad) > 1.5 * M_PI / 180.0;
+  }
+  EXPECT_TRUE(some_turn);
+}
+
+// Every name setTrialError takes comes back under the same name and unit in the report.
+TEST(InsertionTrials, ErrorModelReportUsesTheCommandLineNames) {
+  TrialErrorModel m;
+  for (const auto& [name, value] : std::vector<std::pair<std::string, double>>{{"hole_sigma_mm", 0.7},
+                                                                               {"hole_max_mm", 2.5},
+                                                                               {"yaw_max_deg", 1.5},
+                                                                               {"tilt_max_deg", 0.5},
+                                                                               {"grasp_offset_max_mm", 0.25},
+                                                                               {"friction_min", 0.4},
+                                                                               {"friction_max", 0.6},
+                                                                               {"base_position_max_mm", 1.0},
+                                                                               {"base_rotation_max_deg", 0.2},
+                                                                               {"grasp_turn_approach_max_deg", 2.0},
+                                                                               {"grasp_turn_closing_max_deg", 3.0}}) {
+    setTrialError(m, name, std::to_string(value));
+    EXPECT_NEAR(errorModelToJson(m).at(name).get<double>(), value, 1e-9) << name;
+  }
+}
+
 // The ground truth on constructed poses: what the fit allows counts as inserted, beyond it not.
 core::Pose displaced(const InsertionTask& t, const Eigen::Vector3d& d_assembly, const Eigen::Matrix3d& R) {
   core::Pose T = t.T_assembly_mating_assembled;
@@ -143,6 +188,28 @@ TEST(InsertionTrials, HoleBeyondTheSearchRadiusFailsCleanly) {
   EXPECT_GT(o.true_depth_short_m, task.pre_assembly_offset_m - task.insertion_depth_m - 0.002) << "retracted";
 }
 
+// The arm base's calibration error is real in the trial: with every other error zero, the part
+// meets the hole off by the base's shift in the hole's plane (ground truth at the start), which
+// the controller does not see, and the search finds it.
+TEST(InsertionTrials, BaseCalibrationErrorReachesTheInsertionAsAnOffset) {
+  const InsertionTask task = squarePegTask(cell());
+  TrialOptions options;
+  options.errors.hole_position_sigma_m = 0.0;
+  options.errors.hole_yaw_max_rad = 0.0;
+  options.errors.hole_tilt_max_rad = 0.0;
+  options.errors.grasp_offset_max_m = 0.0;
+  const TrialOutcome clean = runTrial(cell(), task, options, 7);
+  EXPECT_LT(clean.start_lateral_error_m, 1e-4);
+  options.errors.base_position_max_m = 0.0015;
+  const TrialOutcome o = runTrial(cell(), task, options, 7);
+  const Eigen::Vector3d v = task.insertionDirectionWorld();
+  const Eigen::Vector3d shift = cell().arm(task.arm).T_world_base.linear() * o.sample.base_error.translation();
+  const double expected = (shift - shift.dot(v) * v).norm();
+  ASSERT_GT(expected, 3e-4) << "seed 7 draws a shift in the plane";
+  EXPECT_NEAR(o.start_lateral_error_m, expected, 1e-4);
+  EXPECT_TRUE(o.success) << o.failure << " " << o.controller.message;
+}
+
 }  // namespace
 }  // namespace twinsert::trials
 
@@ -228,13 +295,17 @@ TEST(InsertionTrials, ErrorModelIsSetByNameAndBadValuesAreRefusedByName) {
   EXPECT_NEAR(m.hole_yaw_max_rad, 0.5 * M_PI / 180.0, 1e-15);
   setTrialError(m, "hole_sigma_mm", "2");
   EXPECT_DOUBLE_EQ(m.hole_position_sigma_m, 0.002);
-  for (const auto& [name, value] : std::vector<std::pair<std::string, std::string>>{{"yaw_max_deg", "abc"},
-                                                                                    {"yaw_max_deg", "-1"},
-                                                                                    {"yaw_max_deg", "90"},
-                                                                                    {"hole_max_mm", "0"},
-                                                                                    {"tilt_max_deg", "1x"},
-                                                                                    {"friction_max", "3"},
-                                                                                    {"no_such_error", "1"}}) {
+  for (const auto& [name, value] :
+       std::vector<std::pair<std::string, std::string>>{{"yaw_max_deg", "abc"},
+                                                        {"yaw_max_deg", "-1"},
+                                                        {"yaw_max_deg", "90"},
+                                                        {"hole_max_mm", "0"},
+                                                        {"tilt_max_deg", "1x"},
+                                                        {"friction_max", "3"},
+                                                        {"base_position_max_mm", "11"},
+                                                        {"base_rotation_max_deg", "nan"},
+                                                        {"grasp_turn_closing_max_deg", "20"},
+                                                        {"no_such_error", "1"}}) {
     try {
       setTrialError(m, name, value);
       ADD_FAILURE() << name << "=" << value << " was accepted";

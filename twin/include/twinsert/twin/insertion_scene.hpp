@@ -88,6 +88,11 @@ struct SceneErrors {
   double hole_yaw_rad = 0.0;                                 // about the insertion axis
   Eigen::Vector2d hole_tilt_rad = Eigen::Vector2d::Zero();   // about the two in-plane axes
   Eigen::Vector2d grasp_offset_m = Eigen::Vector2d::Zero();  // part in the hand: along TCP x and TCP z
+  // The part turned in the open hand before it closes, about the TCP's approach axis (z) and then
+  // its closing axis (y), rad. The closing fingers square flat faces to the pads again where they
+  // can; what stays is the grasp the insertion gets.
+  double grasp_turn_approach_rad = 0.0;
+  double grasp_turn_closing_rad = 0.0;
 };
 
 struct InsertionScene {

@@ -15,6 +15,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -47,6 +48,10 @@ struct ErrorInjection {
   double grasp_rotation_sigma_rad = 0.0;  // and turns about the closing axis
   double base_position_sigma_m = 0.0;     // each arm's true base differs from its calibrated pose
   double base_rotation_sigma_rad = 0.0;
+  // A given calibration error per arm name, after the sampled one: the true base is
+  // T_world_base × sampled × base_error_by_arm[name] (a rigid motion in the base frame, m and rad).
+  // An arm name not in the cell throws std::invalid_argument from the TwinCell constructor.
+  std::map<std::string, core::Pose> base_error_by_arm;
 };
 
 // How mating parts touch (docs/twin.md "Contact models").

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "twinsert/compliance/insertion.hpp"
 #include "twinsert/core/cell.hpp"
 #include "twinsert/twin/insertion_scene.hpp"
@@ -31,23 +33,45 @@ struct TrialErrorModel {
   double grasp_offset_max_m = 0.001;  // uniform ± along the TCP x (pad width) and z (approach)
   double friction_min = 0.3, friction_max = 0.8;
   bool sensor_noise = true;
+  // The wider model of a real cell (all 0 in the standard model, so its draws stay as they were):
+  // the arm base's calibration error, uniform ± per base axis (the twin's physics uses the true
+  // base, the controller's kinematics the calibrated one), and the part turned in the open hand.
+  double base_position_max_m = 0.0;
+  double base_rotation_max_rad = 0.0;
+  double grasp_turn_approach_max_rad = 0.0;  // uniform ±, about the TCP's approach axis (z)
+  double grasp_turn_closing_max_rad = 0.0;   // uniform ±, about its closing axis (y)
 };
+
+// The standard model above, and the widened one: base ±1 mm and ±0.2° per axis, the grasp turned
+// ±2° about the approach axis (issue 20).
+TrialErrorModel standardErrorModel();
+TrialErrorModel widenedErrorModel();
+
+// The model under its command-line names (mm, deg), and sensor_noise: a report says what it drew from.
+nlohmann::json errorModelToJson(const TrialErrorModel& model);
 
 struct TrialSample {
   twin::SceneErrors scene;
   double friction = 0.5;
+  core::Pose base_error = core::Pose::Identity();  // true base = calibrated base × this (base frame)
 };
 
 TrialSample sampleTrial(const TrialErrorModel& model, std::uint64_t seed);
 
 // Sets one field of the error model by its command-line name (hole_sigma_mm, hole_max_mm,
-// yaw_max_deg, tilt_max_deg, grasp_offset_max_mm, friction_min, friction_max). Throws
+// yaw_max_deg, tilt_max_deg, grasp_offset_max_mm, friction_min, friction_max,
+// base_position_max_mm, base_rotation_max_deg, grasp_turn_approach_max_deg,
+// grasp_turn_closing_max_deg). Throws
 // std::invalid_argument naming the field for an unknown name, a non-number or a value out of range.
 void setTrialError(TrialErrorModel& model, const std::string& name, const std::string& value);
 
 struct TrialOutcome {
   std::uint64_t seed = 0;
   TrialSample sample;
+  // Ground truth when the insertion starts: the mating part's origin off the hole's axis, and its
+  // rotation from the assembled orientation (every error together, as the controller meets it).
+  double start_lateral_error_m = 0.0;
+  double start_rotation_error_rad = 0.0;
   compliance::InsertionResult controller;   // what the controller believed
   bool inserted_true = false;               // what the twin's ground truth says
   bool success = false;                     // both
