@@ -16,6 +16,8 @@ class GuidedPathSearch : public Search {
   SearchStep step(const SearchCycle& c, Eigen::Vector3d& p_cmd) final;
   // The offsets take over where the insertion left the command: no jump; always possible.
   bool resume(double t, const Eigen::Vector3d& p_cmd) override;
+  // Always resumes, after guided_resume_time_s.
+  std::optional<double> falseFindHoldS() const override { return params_.guided_resume_time_s; }
 
  protected:
   // One cycle after the checks; true for a find made in it (the command then stays as it was).

@@ -1,4 +1,4 @@
-// The guided strategy's hop search (hop_lift_m > 0): instead of dragging the part over the face
+// The hop search (search = hop, hop_lift_m > 0): instead of dragging the part over the face
 // under the preload, it lifts the part hop_lift_m, moves it guided_pitch_m along the spiral in the
 // air and lowers it until the contact force is back. A landing hop_found_drop_m or more below the
 // face's running contact depth is a find. After a false find it first lands again on the same spot

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 namespace twinsert::compliance {
@@ -19,6 +20,57 @@ const char* strategyName(Strategy s) {
       return "paper";
     case Strategy::Guided:
       return "guided";
+  }
+  return "unknown";
+}
+
+Recipe strategyRecipe(Strategy s) {
+  if (s == Strategy::Guided) return {ApproachKind::Guarded, SearchKind::GuidedSpiral, InsertionKind::GuidedSeating};
+  return {ApproachKind::Linear, SearchKind::PaperSpiral, InsertionKind::Impedance};
+}
+
+Recipe resolvedRecipe(const InsertionParameters& params) {
+  const Recipe own = strategyRecipe(params.strategy);
+  const Recipe& set = params.recipe;
+  return {set.approach == ApproachKind::Auto ? own.approach : set.approach,
+          set.search == SearchKind::Auto ? own.search : set.search,
+          set.insertion == InsertionKind::Auto ? own.insertion : set.insertion};
+}
+
+const char* approachKindName(ApproachKind k) {
+  switch (k) {
+    case ApproachKind::Auto:
+      return "auto";
+    case ApproachKind::Linear:
+      return "linear";
+    case ApproachKind::Guarded:
+      return "guarded";
+  }
+  return "unknown";
+}
+
+const char* searchKindName(SearchKind k) {
+  switch (k) {
+    case SearchKind::Auto:
+      return "auto";
+    case SearchKind::PaperSpiral:
+      return "paper_spiral";
+    case SearchKind::GuidedSpiral:
+      return "guided_spiral";
+    case SearchKind::Hop:
+      return "hop";
+  }
+  return "unknown";
+}
+
+const char* insertionKindName(InsertionKind k) {
+  switch (k) {
+    case InsertionKind::Auto:
+      return "auto";
+    case InsertionKind::Impedance:
+      return "impedance";
+    case InsertionKind::GuidedSeating:
+      return "guided_seating";
   }
   return "unknown";
 }
@@ -71,6 +123,7 @@ InsertionController::InsertionController(const core::ArmKinematics& kinematics, 
       R_tcp_sensor_(T_tcp_sensor.linear()),
       p_tcp_sensor_(T_tcp_sensor.translation()),
       params_(params),
+      recipe_(resolvedRecipe(params)),
       goal_(goal),
       v_(goal.insertion_direction_world.normalized()),
       dt_(control_period_s),
@@ -93,12 +146,17 @@ InsertionController::InsertionController(const core::ArmKinematics& kinematics, 
   requirePositive(params.impedance_max_speed_mps, "impedance_max_speed_mps");
   if (params.contact_force_n >= params.force_limit_n)
     throw std::invalid_argument("insertion parameter contact_force_n must be below force_limit_n");
-  if (params.strategy == Strategy::Guided) {
+  // Each piece's own parameters.
+  if (recipe_.approach == ApproachKind::Guarded)
     requirePositive(params.fast_approach_speed_mps, "fast_approach_speed_mps");
+  if (recipe_.search == SearchKind::GuidedSpiral || recipe_.search == SearchKind::Hop) {
     requirePositive(params.guided_pitch_m, "guided_pitch_m");
     requirePositive(params.guided_search_speed_mps, "guided_search_speed_mps");
-    requirePositive(params.guided_insert_speed_mps, "guided_insert_speed_mps");
   }
+  if (recipe_.search == SearchKind::Hop && !(params.hop_lift_m > 0.0))
+    throw std::invalid_argument("insertion parameter hop_lift_m must be positive for the hop search");
+  if (recipe_.insertion == InsertionKind::GuidedSeating)
+    requirePositive(params.guided_insert_speed_mps, "guided_insert_speed_mps");
   if (!(goal.insertion_depth_m > 0.0) || !(goal.approach_distance_m >= 0.0) || !(goal.depth_tolerance_m > 0.0))
     throw std::invalid_argument("insertion goal needs depth > 0, approach distance >= 0 and tolerance > 0");
 }
@@ -146,7 +204,7 @@ void InsertionController::enter(Phase p, double t) {
 
 void InsertionController::enterImpedance(double t, double depth) {
   enter(Phase::Impedance, t);
-  insertion_ = detail::makeInsertion(v_, dt_, params_, goal_, surface_, p_cmd_, t, depth);
+  insertion_ = detail::makeInsertion(recipe_.insertion, v_, dt_, params_, goal_, surface_, p_cmd_, t, depth);
 }
 
 void InsertionController::abort(AbortReason reason, const std::string& message, double t) {
@@ -292,7 +350,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
   }
   // Guided: past the nominal surface by more than its tolerance without contact, the part is
   // already in the hole: straight to the insertion, whose speed does not wait for the bottom.
-  if (guided() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
+  if (guarded() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
     contact_travel_ = goal_.approach_distance_m;
     surface_ = detail::SurfaceReference::AssumedFree;
     p_cmd_ = p;
@@ -303,7 +361,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
   // Guided: fast through the free space the plan vouches for, slow over the last part so that the
   // contact is met at the same speed as the paper's (the same force overshoot). The measured pose
   // decides, since the servo lags the command by a few cycles at speed.
-  if (guided() && travel(p) < goal_.approach_distance_m - params_.approach_slowdown_m) {
+  if (guarded() && travel(p) < goal_.approach_distance_m - params_.approach_slowdown_m) {
     const double remaining = goal_.approach_distance_m - params_.approach_slowdown_m - travel(p_cmd_);
     speed = std::clamp(remaining / dt_, params_.approach_speed_mps, params_.fast_approach_speed_mps);
   }
@@ -311,7 +369,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
 }
 
 void InsertionController::startSearch(double t) {
-  search_ = detail::makeSearch({v_, p_start_, p_cmd_, dt_}, params_, *yaw_, t);
+  search_ = detail::makeSearch(recipe_.search, {v_, p_start_, p_cmd_, dt_}, params_, *yaw_, t);
   recordSearch();
   enter(Phase::SpiralSearch, t);
 }
@@ -354,9 +412,10 @@ void InsertionController::reachedDepth(double t) {
 // seat_tolerance_m, a chamfer's reach): deeper, the part is in and has met a step of the
 // counterpart, which the impedance law has to push through.
 bool InsertionController::falseFind(double t, double depth) const {
-  if (search_ == nullptr || (!guided() && !(params_.spiral_resume_time_s > 0.0))) return false;
-  const double held_s = guided() ? params_.guided_resume_time_s : params_.spiral_resume_time_s;
-  return t - insertion_->stalledSince() >= held_s &&
+  if (search_ == nullptr) return false;
+  const std::optional<double> held_s = search_->falseFindHoldS();
+  if (!held_s) return false;
+  return t - insertion_->stalledSince() >= *held_s &&
          depth < std::min(params_.seat_tolerance_m, goal_.insertion_depth_m - params_.seat_tolerance_m) &&
          search_->resumes() < search_->maxResumes();
 }

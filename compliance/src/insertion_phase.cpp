@@ -91,10 +91,11 @@ Eigen::Vector3d GuidedSeating::lawInput(const InsertionCycle& c) {
   return f_in;
 }
 
-std::unique_ptr<Insertion> makeInsertion(const Eigen::Vector3d& v, double dt_s, const InsertionParameters& params,
-                                         const InsertionGoal& goal, SurfaceReference surface,
-                                         const Eigen::Vector3d& origin, double t, double depth) {
-  if (params.strategy == Strategy::Guided)
+std::unique_ptr<Insertion> makeInsertion(InsertionKind kind, const Eigen::Vector3d& v, double dt_s,
+                                         const InsertionParameters& params, const InsertionGoal& goal,
+                                         SurfaceReference surface, const Eigen::Vector3d& origin, double t,
+                                         double depth) {
+  if (kind == InsertionKind::GuidedSeating)
     return std::make_unique<GuidedSeating>(v, dt_s, params, goal, surface, origin, t, depth);
   return std::make_unique<PaperImpedance>(v, dt_s, params, goal, surface, origin, t, depth);
 }

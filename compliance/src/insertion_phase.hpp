@@ -98,10 +98,11 @@ class GuidedSeating final : public Insertion {
   bool feed_backed_off_ = false;
 };
 
-// The insertion the strategy uses.
-std::unique_ptr<Insertion> makeInsertion(const Eigen::Vector3d& v, double dt_s, const InsertionParameters& params,
-                                         const InsertionGoal& goal, SurfaceReference surface,
-                                         const Eigen::Vector3d& origin, double t, double depth);
+// The recipe's insertion. `kind` is resolved (not Auto).
+std::unique_ptr<Insertion> makeInsertion(InsertionKind kind, const Eigen::Vector3d& v, double dt_s,
+                                         const InsertionParameters& params, const InsertionGoal& goal,
+                                         SurfaceReference surface, const Eigen::Vector3d& origin, double t,
+                                         double depth);
 
 // Before the release, beyond the paper: the push eases to ease_push_force_n for ease_time_s, so
 // the hand lets go of a part resting on its stop rather than of one pressed in by the full push.

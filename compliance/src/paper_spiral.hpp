@@ -18,6 +18,11 @@ class PaperSpiral final : public Search {
   // Takes over at the current point with its offsets set to where the insertion left the command;
   // false where that offset leaves the search radius.
   bool resume(double t, const Eigen::Vector3d& p_cmd) override;
+  // After spiral_resume_time_s where it is > 0; the paper's spiral does not resume.
+  std::optional<double> falseFindHoldS() const override {
+    if (params_.spiral_resume_time_s > 0.0) return params_.spiral_resume_time_s;
+    return std::nullopt;
+  }
   const SpiralPath* spiral() const override { return &spiral_; }
   long spiralIndex() const override { return index_; }
 

@@ -88,6 +88,9 @@ const std::vector<ChoiceParameterInfo>& choiceInsertionParameters() {
   static const std::vector<ChoiceParameterInfo> table = {
       {"strategy", {"paper", "guided"}},
       {"impedance_law", {"paper", "spring_to_start"}},
+      {"approach", {"auto", "linear", "guarded"}},
+      {"search", {"auto", "paper_spiral", "guided_spiral", "hop"}},
+      {"insertion", {"auto", "impedance", "guided_seating"}},
   };
   return table;
 }
@@ -97,6 +100,24 @@ const ChoiceParameterInfo* findChoiceInsertionParameter(const std::string& name)
     if (name == c.name) return &c;
   return nullptr;
 }
+
+namespace {
+
+// One piece of the recipe by its parameter name; `value` is one of its choices (checked before).
+void setRecipePiece(Recipe& recipe, const std::string& name, const std::string& value) {
+  if (name == "approach") {
+    for (ApproachKind k : {ApproachKind::Auto, ApproachKind::Linear, ApproachKind::Guarded})
+      if (value == approachKindName(k)) recipe.approach = k;
+  } else if (name == "search") {
+    for (SearchKind k : {SearchKind::Auto, SearchKind::PaperSpiral, SearchKind::GuidedSpiral, SearchKind::Hop})
+      if (value == searchKindName(k)) recipe.search = k;
+  } else {
+    for (InsertionKind k : {InsertionKind::Auto, InsertionKind::Impedance, InsertionKind::GuidedSeating})
+      if (value == insertionKindName(k)) recipe.insertion = k;
+  }
+}
+
+}  // namespace
 
 std::vector<std::string> strategyNames() { return findChoiceInsertionParameter("strategy")->choices; }
 
@@ -111,6 +132,11 @@ Strategy parseStrategy(const std::string& name) {
 std::string choiceInsertionParameter(const InsertionParameters& params, const std::string& name) {
   if (name == "strategy") return strategyName(params.strategy);
   if (name == "impedance_law") return params.impedance_law == ImpedanceLaw::Paper ? "paper" : "spring_to_start";
+  // The pieces as they run: an Auto one as the strategy's.
+  const Recipe recipe = resolvedRecipe(params);
+  if (name == "approach") return approachKindName(recipe.approach);
+  if (name == "search") return searchKindName(recipe.search);
+  if (name == "insertion") return insertionKindName(recipe.insertion);
   throw std::invalid_argument("'" + name + "' is not a choice insertion parameter");
 }
 
@@ -130,8 +156,10 @@ void setInsertionParameter(InsertionParameters& params, const std::string& name,
     }
     if (name == "strategy") {
       params.strategy = parseStrategy(value);
-    } else {
+    } else if (name == "impedance_law") {
       params.impedance_law = value == "paper" ? ImpedanceLaw::Paper : ImpedanceLaw::SpringToStart;
+    } else {
+      setRecipePiece(params.recipe, name, value);
     }
     return;
   }

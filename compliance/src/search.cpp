@@ -133,11 +133,18 @@ std::string Search::passesText() const {
   return " (" + std::to_string(passes_) + (passes_ == 1 ? " pass)" : " passes)");
 }
 
-std::unique_ptr<Search> makeSearch(const SearchFrame& frame, const InsertionParameters& params, YawCommand& yaw,
-                                   double t) {
-  if (params.strategy == Strategy::Paper) return std::make_unique<PaperSpiral>(frame, params, yaw, t);
-  if (params.hop_lift_m > 0.0) return std::make_unique<HopSearch>(frame, params, yaw, t);
-  return std::make_unique<GuidedSpiral>(frame, params, yaw, t);
+std::unique_ptr<Search> makeSearch(SearchKind kind, const SearchFrame& frame, const InsertionParameters& params,
+                                   YawCommand& yaw, double t) {
+  switch (kind) {
+    case SearchKind::Hop:
+      return std::make_unique<HopSearch>(frame, params, yaw, t);
+    case SearchKind::GuidedSpiral:
+      return std::make_unique<GuidedSpiral>(frame, params, yaw, t);
+    case SearchKind::PaperSpiral:
+    case SearchKind::Auto:  // resolved by the controller; the paper's as a last resort
+      break;
+  }
+  return std::make_unique<PaperSpiral>(frame, params, yaw, t);
 }
 
 }  // namespace twinsert::compliance::detail

@@ -2,9 +2,11 @@
 // one interface (PaperSpiral, GuidedSpiral, HopSearch), sharing the search's compliance in this
 // base: the axial preload's admittance, the lateral admittance and its bound, the wedge back-off,
 // the running height and its dips, and the yaw passes with their glide back to the centre. Private
-// to compliance/: the controller (insertion.cpp) makes one at the contact, by strategy, and
+// to compliance/: the controller (insertion.cpp) makes one at the contact, the recipe's, and
 // enforces the safety limits around it.
 #pragma once
+
+#include <optional>
 
 #include <Eigen/Core>
 #include <memory>
@@ -56,6 +58,9 @@ class Search {
   virtual bool resume(double t, const Eigen::Vector3d& p_cmd) = 0;
   // The returns from false finds this search allows.
   virtual int maxResumes() const { return kMaxResumes; }
+  // How long a find held without progress near the surface waits before it counts as false and
+  // the search resumes, s; none: this search does not resume.
+  virtual std::optional<double> falseFindHoldS() const = 0;
   // Before the yaw compliance each cycle: the running height and its dips (sliding searches).
   virtual void trackHeight(double t, double depth);
 
@@ -121,9 +126,8 @@ class Search {
   int resumes_ = 0;
 };
 
-// The search a strategy uses: PaperSpiral (paper), GuidedSpiral (guided), HopSearch (guided with
-// hop_lift_m > 0).
-std::unique_ptr<Search> makeSearch(const SearchFrame& frame, const InsertionParameters& params, YawCommand& yaw,
-                                   double t);
+// The recipe's search: PaperSpiral, GuidedSpiral or HopSearch. `kind` is resolved (not Auto).
+std::unique_ptr<Search> makeSearch(SearchKind kind, const SearchFrame& frame, const InsertionParameters& params,
+                                   YawCommand& yaw, double t);
 
 }  // namespace twinsert::compliance::detail

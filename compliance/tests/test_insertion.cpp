@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "twinsert/compliance/insertion.hpp"
+#include "twinsert/compliance/parameters.hpp"
 
 namespace twinsert::compliance {
 namespace {
@@ -300,6 +301,92 @@ TEST(Insertion, RejectsInconsistentParameters) {
   g.insertion_depth_m = 0.0;
   EXPECT_THROW(InsertionController(arm.kinematics(), Pose::Identity(), InsertionParameters{}, g, 0.008),
                std::invalid_argument);
+}
+
+// A strategy is a recipe of pieces: Auto takes the strategy's own, a set piece replaces it, and
+// the parameter table reads and writes them by name (as they run).
+TEST(InsertionRecipe, AutoPiecesAreTheStrategysAndSetPiecesReplaceThem) {
+  InsertionParameters p;
+  Recipe r = resolvedRecipe(p);
+  EXPECT_EQ(r.approach, ApproachKind::Linear);
+  EXPECT_EQ(r.search, SearchKind::PaperSpiral);
+  EXPECT_EQ(r.insertion, InsertionKind::Impedance);
+  p.strategy = Strategy::Guided;
+  r = resolvedRecipe(p);
+  EXPECT_EQ(r.approach, ApproachKind::Guarded);
+  EXPECT_EQ(r.search, SearchKind::GuidedSpiral);
+  EXPECT_EQ(r.insertion, InsertionKind::GuidedSeating);
+  setInsertionParameter(p, "search", "hop");
+  setInsertionParameter(p, "insertion", "impedance");
+  EXPECT_EQ(resolvedRecipe(p).search, SearchKind::Hop);
+  EXPECT_EQ(choiceInsertionParameter(p, "search"), "hop");
+  EXPECT_EQ(choiceInsertionParameter(p, "insertion"), "impedance");
+  EXPECT_EQ(choiceInsertionParameter(p, "approach"), "guarded") << "auto reads as the strategy's piece";
+  setInsertionParameter(p, "search", "auto");
+  EXPECT_EQ(resolvedRecipe(p).search, SearchKind::GuidedSpiral);
+  for (const char* name : {"approach", "search", "insertion"}) {
+    try {
+      setInsertionParameter(p, name, "spiral");
+      ADD_FAILURE() << name << " took 'spiral'";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(resolvedRecipe(p).insertion, InsertionKind::Impedance) << "a refused value changes nothing";
+}
+
+TEST(InsertionRecipe, EachPieceChecksItsOwnParameters) {
+  ScriptedArm arm;
+  InsertionParameters hop;
+  hop.recipe.search = SearchKind::Hop;  // with the paper strategy: a piece needs no strategy
+  try {
+    const InsertionController refused(arm.kinematics(), Pose::Identity(), hop, goalDown(), 0.008);
+    ADD_FAILURE() << "a hop search without a lift was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("hop_lift_m"), std::string::npos) << e.what();
+  }
+  InsertionParameters seating;
+  seating.recipe.insertion = InsertionKind::GuidedSeating;
+  seating.guided_insert_speed_mps = 0.0;
+  EXPECT_THROW(InsertionController(arm.kinematics(), Pose::Identity(), seating, goalDown(), 0.008),
+               std::invalid_argument);
+  InsertionParameters paper_with_guided_zeroes;  // the paper's pieces do not need the guided ones
+  paper_with_guided_zeroes.guided_insert_speed_mps = 0.0;
+  paper_with_guided_zeroes.fast_approach_speed_mps = 0.0;
+  EXPECT_NO_THROW(InsertionController(arm.kinematics(), Pose::Identity(), paper_with_guided_zeroes, goalDown(), 0.008));
+}
+
+// Pieces of the two strategies combined without code: the paper's spiral behind the guarded
+// approach, then the guided seating. It finds the offset hole and inserts, and each piece shows:
+// the approach is faster than the paper's, the search follows the Rodrigues points.
+TEST(InsertionRecipe, PiecesOfBothStrategiesCombine) {
+  double linear_s[2], impedance_s[2];
+  for (int k = 0; k < 2; ++k) {
+    ScriptedArm arm;
+    const Eigen::Vector3d start = arm.state().T_world_tcp.translation();
+    InsertionParameters params;
+    if (k == 1) {
+      params.recipe.approach = ApproachKind::Guarded;
+      params.recipe.insertion = InsertionKind::GuidedSeating;
+    }
+    InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
+    const Eigen::Vector2d hole = start.head<2>() + Eigen::Vector2d(0.0012, -0.0009);
+    arm.setWrench(surfaceWithHole(start, hole, 0.0004));
+    c.start(arm.state());
+    bool paper_spiral = false;
+    while (!c.finished() && arm.cycles() < 20000) {
+      arm.apply(c.step(arm.state()));
+      paper_spiral = paper_spiral || c.spiral() != nullptr;
+    }
+    ASSERT_TRUE(c.result().success) << k << ": " << abortReasonName(c.result().reason) << ": " << c.result().message;
+    EXPECT_TRUE(paper_spiral) << "the paper's spiral searched";
+    EXPECT_GE(c.result().final_depth_m, kDepth - 0.0005);
+    EXPECT_LT((arm.state().T_world_tcp.translation().head<2>() - hole).norm(), 0.0004);
+    linear_s[k] = c.result().phase_time_s[0];
+    impedance_s[k] = c.result().phase_time_s[2];
+  }
+  EXPECT_LT(linear_s[1], 0.6 * linear_s[0]) << "the guarded approach";
+  EXPECT_LT(impedance_s[1], impedance_s[0]) << "the guided seating";
 }
 
 TEST(Insertion, TraceExportsEveryCycle) {
@@ -816,6 +903,7 @@ TEST(InsertionHop, SearchMovesOnlyInTheAirAndFindsTheHole) {
     InsertionParameters params;
     params.strategy = Strategy::Guided;
     params.hop_lift_m = lift;
+    if (lift > 0.0) params.recipe.search = SearchKind::Hop;
     params.guided_pitch_m = 0.0004;
     InsertionController c(arm.kinematics(), Pose::Identity(), params, goalDown(), ScriptedArm::kPeriod);
     c.start(arm.state());
@@ -848,6 +936,7 @@ TEST(InsertionHop, SearchMovesOnlyInTheAirAndFindsTheHole) {
 InsertionParameters hopSearchParams() {
   InsertionParameters params;
   params.strategy = Strategy::Guided;
+  params.recipe.search = SearchKind::Hop;
   params.hop_lift_m = 0.001;
   params.guided_pitch_m = 0.0004;
   params.spiral_max_radius_m = 0.0015;

@@ -25,8 +25,46 @@ enum class Strategy {
 // "paper", "guided".
 const char* strategyName(Strategy s);
 
+// The pieces an insertion is made of (docs/compliance.md, "Strategies as recipes"). A strategy is
+// a named recipe of one of each; Auto takes the strategy's own, and a parameter file or override
+// may name another, so pieces combine without code.
+enum class ApproachKind {
+  Auto,
+  Linear,   // the paper's linear search at approach_speed_mps
+  Guarded,  // fast to approach_slowdown_m short of the surface, then at the paper's speed; a part
+            // past the surface by surface_tolerance_m without contact is in, straight to the insertion
+};
+enum class SearchKind {
+  Auto,
+  PaperSpiral,   // the paper's Rodrigues spiral at a fixed angular step
+  GuidedSpiral,  // an Archimedean spiral at a constant path speed, wrench-guided
+  Hop,           // lifts hop_lift_m (> 0) and lands again, one pitch along the spiral at a time
+};
+enum class InsertionKind {
+  Auto,
+  Impedance,      // the paper's impedance law (impedance_law picks the paper's or the spring to the start)
+  GuidedSeating,  // the impedance with a feed-forward at guided_insert_speed_mps and a short seat
+};
+
+struct Recipe {
+  ApproachKind approach = ApproachKind::Auto;
+  SearchKind search = SearchKind::Auto;
+  InsertionKind insertion = InsertionKind::Auto;
+};
+
+// The strategy's own recipe (paper: linear, paper_spiral, impedance; guided: guarded,
+// guided_spiral, guided_seating), with none Auto.
+Recipe strategyRecipe(Strategy s);
+// "auto", "linear", "guarded"; "auto", "paper_spiral", "guided_spiral", "hop"; "auto",
+// "impedance", "guided_seating".
+const char* approachKindName(ApproachKind k);
+const char* searchKindName(SearchKind k);
+const char* insertionKindName(InsertionKind k);
+
 struct InsertionParameters {
   Strategy strategy = Strategy::Paper;
+  // The pieces, each Auto (the strategy's) unless set: see resolvedRecipe().
+  Recipe recipe;
   // Linear search along v (FACTS §2: 0.02 m/s, 10 N; the paper's threshold 7 N).
   double approach_speed_mps = 0.01;
   double contact_force_n = 8.0;          // threshold on the axial contact force, above sensor noise
@@ -81,10 +119,10 @@ struct InsertionParameters {
   // Sunk this far below the contact height the part is in its hole whatever the force says: the
   // walls of many tight pegs carry the preload as friction, so the force never falls (0: off).
   double hole_found_depth_m = 0.0;
-  // False find: an insertion held without progress for spiral_resume_time_s more than
-  // seat_tolerance_m short of the nominal depth (the part dipped somewhere and stopped on an edge)
-  // goes back to the spiral where it left off, at most 5 times (the guided strategy's
-  // guided_resume_time_s, for the paper's spiral; 0: off, the paper).
+  // False find: after the paper's spiral, an insertion held without progress for
+  // spiral_resume_time_s more than seat_tolerance_m short of the nominal depth (the part dipped
+  // somewhere and stopped on an edge) goes back to the spiral where it left off, at most 5 times
+  // (the guided searches' guided_resume_time_s, for the paper's spiral; 0: off, the paper).
   double spiral_resume_time_s = 0.0;
   // Impedance phase. FACTS §2 lists m 10, c 50, k 100 from the authors' scripts; read in SI units
   // those give a free speed of F/(c + k dt) = 0.24 m/s at 12 N, so the defaults keep the law and
@@ -163,12 +201,12 @@ struct InsertionParameters {
   double guided_slow_zone_m = 0.002;
   double guided_lateral_dead_band_n = 0.5;
   double guided_seat_time_s = 0.1;
-  // A find that stalls for guided_resume_time_s more than seat_tolerance_m short of the nominal
-  // depth was false (the part dipped into a chamfer and stopped on the edge): the search resumes
-  // where it left off (at most 5 times).
+  // After the guided spiral or the hop search, a find that stalls for guided_resume_time_s more
+  // than seat_tolerance_m short of the nominal depth was false (the part dipped into a chamfer and
+  // stopped on the edge): the search resumes where it left off (at most 5 times).
   double guided_resume_time_s = 0.3;
-  // Hop search (guided only; 0: off, the search slides): instead of dragging the part over the
-  // face under the preload, the search lifts it hop_lift_m, moves it guided_pitch_m along the
+  // Hop search (recipe.search = Hop, which needs hop_lift_m > 0): instead of dragging the part
+  // over the face under the preload, the search lifts it hop_lift_m, moves it guided_pitch_m along the
   // spiral in the air, and lowers it (at twice approach_speed_mps to 0.3 mm above the face, then
   // at approach_speed_mps) until the contact force is back. The lift is at twice the speed too. A
   // contact hop_found_drop_m or more below the face's running contact depth is a find (the
@@ -182,6 +220,9 @@ struct InsertionParameters {
   // boss before its pins line up with their bores; 0: on along the spiral at once).
   double hop_yaw_probe_rad = 0.0;
 };
+
+// The recipe that runs: each piece as set, the strategy's where it is Auto.
+Recipe resolvedRecipe(const InsertionParameters& params);
 
 // What the plan says about the insertion, in the world frame. No ground truth: these are the
 // nominal values the search corrects.
@@ -234,10 +275,10 @@ class YawCommand;
 enum class SurfaceReference : int;
 }  // namespace detail
 
-// Sequences the insertion's phases and enforces the safety limits around them: the linear search
-// to contact, one search (detail::Search: the paper's spiral, the guided spiral or the hop search,
-// by strategy), the insertion (the paper's impedance or the guided seating, then the ease), and a
-// bounded retract on every abort. The force, torque and phase-time limits and the stop are
+// Sequences the insertion's phases and enforces the safety limits around them: the approach to
+// contact, one search (detail::Search: the paper's spiral, the guided spiral or the hop search),
+// the insertion (the paper's impedance or the guided seating, then the ease), each the recipe's
+// piece, and a bounded retract on every abort. The force, torque and phase-time limits and the stop are
 // checked here, every cycle, before any phase runs.
 class InsertionController {
  public:
@@ -285,7 +326,7 @@ class InsertionController {
   bool resumeSearch(double t);
   // In: ease the push first when ease_time_s > 0, else succeed now.
   void reachedDepth(double t);
-  bool guided() const { return params_.strategy == Strategy::Guided; }
+  bool guarded() const { return recipe_.approach == ApproachKind::Guarded; }
   // The search's counters into the result.
   void recordSearch();
 
@@ -293,6 +334,7 @@ class InsertionController {
   Eigen::Matrix3d R_tcp_sensor_;
   Eigen::Vector3d p_tcp_sensor_;
   InsertionParameters params_;
+  Recipe recipe_;  // resolved: no piece Auto
   InsertionGoal goal_;
   Eigen::Vector3d v_;
   double dt_ = 0.008;

@@ -20,15 +20,17 @@ struct NumericParameterInfo {
 const std::vector<NumericParameterInfo>& numericInsertionParameters();
 // The numeric parameter called `name`, or nullptr.
 const NumericParameterInfo* findNumericInsertionParameter(const std::string& name);
-// The parameters that take one of a few names: "strategy" (paper, guided) and "impedance_law"
-// (paper, spring_to_start).
+// The parameters that take one of a few names: "strategy" (paper, guided), "impedance_law"
+// (paper, spring_to_start), and the recipe's pieces "approach" (auto, linear, guarded), "search"
+// (auto, paper_spiral, guided_spiral, hop) and "insertion" (auto, impedance, guided_seating).
 struct ChoiceParameterInfo {
   const char* name;
   std::vector<std::string> choices;
 };
 const std::vector<ChoiceParameterInfo>& choiceInsertionParameters();
 const ChoiceParameterInfo* findChoiceInsertionParameter(const std::string& name);
-// The current value of a choice parameter as its name. Throws std::invalid_argument for others.
+// The current value of a choice parameter as its name; a recipe piece as it runs (an Auto one as
+// the strategy's). Throws std::invalid_argument for others.
 std::string choiceInsertionParameter(const InsertionParameters& params, const std::string& name);
 
 // "paper", "guided"; parseStrategy throws std::invalid_argument naming the known ones.
