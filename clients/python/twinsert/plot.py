@@ -1,5 +1,6 @@
-"""Insertion trace as a hand-written SVG: x, y, z (mm, relative to the start) and |F| against time,
-with the controller's phases shaded. No plotting library needed."""
+"""Insertion trace as a hand-written SVG, the paper's figures: the TCP's x, y, z (mm, relative to
+the start, world frame), and the wrist's force and torque as the sensor reads them (N, N·m),
+against time, with the controller's phases shaded. No plotting library needed."""
 
 from xml.sax.saxutils import escape
 
@@ -10,6 +11,8 @@ PHASE_COLOURS = {
     "retract": "#f4d6d6",
 }
 SERIES = [("x", "#1f77b4"), ("y", "#ff7f0e"), ("z", "#2ca02c")]
+FORCE_SERIES = [("Fx", "#1f77b4"), ("Fy", "#ff7f0e"), ("Fz", "#2ca02c")]
+TORQUE_SERIES = [("Mx", "#1f77b4"), ("My", "#ff7f0e"), ("Mz", "#2ca02c")]
 
 
 def _phase_spans(samples):
@@ -46,6 +49,10 @@ def _panel(out, x0, y0, w, h, times, series, ylabel, spans):
             out.append('<rect x="%.2f" y="%.2f" width="%.2f" height="%.2f" fill="%s"/>'
                        % (px(a), y0, max(0.5, px(b) - px(a)), h, colour))
     out.append('<rect x="%d" y="%d" width="%d" height="%d" fill="none" stroke="#444"/>' % (x0, y0, w, h))
+    for k in range(6):  # time ticks along the bottom
+        t = t0 + k / 5.0 * dt
+        out.append('<line x1="%.2f" y1="%d" x2="%.2f" y2="%d" stroke="#444"/>' % (px(t), y0 + h, px(t), y0 + h + 4))
+        out.append('<text x="%.2f" y="%d" font-size="10" text-anchor="middle">%.3g</text>' % (px(t), y0 + h + 14, t - t0))
     for frac in (0.0, 0.5, 1.0):
         v = lo + frac * (hi - lo)
         out.append('<text x="%d" y="%.1f" font-size="10" text-anchor="end">%.3g</text>' % (x0 - 4, py(v) + 3, v))
@@ -60,8 +67,9 @@ def _panel(out, x0, y0, w, h, times, series, ylabel, spans):
         lx += 12 + 7 * len(name)
 
 
-def trace_svg(samples, title="insertion trace", width=900, height=560):
-    """SVG text for a list of trace samples as returned by job.trace."""
+def trace_svg(samples, title="insertion trace", width=900, height=800):
+    """SVG text for a list of trace samples as returned by job.trace (each with t, phase, p and
+    wrench: the sensor's [Fx, Fy, Fz, Mx, My, Mz])."""
     out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" font-family="sans-serif">'
            % (width, height), '<rect width="100%" height="100%" fill="white"/>',
            '<text x="%d" y="20" font-size="14" text-anchor="middle">%s</text>' % (width // 2, escape(title))]
@@ -73,17 +81,21 @@ def trace_svg(samples, title="insertion trace", width=900, height=560):
     t0, t1 = times[0], times[-1]
     p0 = samples[0]["p"]
     pos = [(name, colour, [(s["p"][i] - p0[i]) * 1000.0 for s in samples]) for i, (name, colour) in enumerate(SERIES)]
-    force = [("|F|", "#d62728", [sum(c * c for c in s["force_world"]) ** 0.5 for s in samples])]
+    force = [(name, colour, [s["wrench"][i] for s in samples]) for i, (name, colour) in enumerate(FORCE_SERIES)]
+    torque = [(name, colour, [s["wrench"][3 + i] for s in samples]) for i, (name, colour) in enumerate(TORQUE_SERIES)]
     spans = _phase_spans(samples)
-    x0, w = 70, width - 100
-    _panel(out, x0, 40, w, 210, times, pos, "position − start (mm)", spans)
-    _panel(out, x0, 290, w, 210, times, force, "force (N)", spans)
-    out.append('<text x="%d" y="%d" font-size="11" text-anchor="middle">time (s): %.3f … %.3f</text>'
-               % (x0 + w // 2, 525, t0, t1))
+    x0, w, h, gap = 70, width - 100, 200, 34
+    _panel(out, x0, 40, w, h, times, pos, "position − start (mm)", spans)
+    _panel(out, x0, 40 + h + gap, w, h, times, force, "force, sensor (N)", spans)
+    _panel(out, x0, 40 + 2 * (h + gap), w, h, times, torque, "torque, sensor (N·m)", spans)
+    y_axis = 40 + 3 * h + 2 * gap + 32
+    out.append('<text x="%d" y="%d" font-size="11" text-anchor="middle">time since the start (s); the trace'
+               ' runs %.3f … %.3f s of the backend clock</text>' % (x0 + w // 2, y_axis + 4, t0, t1))
     lx = x0
     for phase, colour in PHASE_COLOURS.items():
-        out.append('<rect x="%d" y="538" width="12" height="12" fill="%s" stroke="#888"/>' % (lx, colour))
-        out.append('<text x="%d" y="548" font-size="11">%s</text>' % (lx + 16, phase))
+        out.append('<rect x="%d" y="%d" width="12" height="12" fill="%s" stroke="#888"/>'
+                   % (lx, y_axis + 12, colour))
+        out.append('<text x="%d" y="%d" font-size="11">%s</text>' % (lx + 16, y_axis + 22, phase))
         lx += 100
     out.append("</svg>")
     return "\n".join(out)
@@ -102,6 +114,7 @@ def samples_from_csv(path):
                 "phase": row["phase"],
                 "p": [float(row["p_x"]), float(row["p_y"]), float(row["p_z"])],
                 "force_world": [float(row["force_world_x"]), float(row["force_world_y"]), float(row["force_world_z"])],
+                "wrench": [float(row["wrench_" + k]) for k in ("fx", "fy", "fz", "mx", "my", "mz")],
             })
     return samples
 

@@ -271,6 +271,15 @@ TEST(InsertionTrialsGuided, EveryAssemblyParameterFileLoads) {
       compliance::InsertionParameters p;
       EXPECT_NO_THROW(compliance::applyInsertionParameterFile(p, entry.path().string(), strategy)) << entry.path();
       EXPECT_STREQ(compliance::strategyName(p.strategy), strategy);
+      // The recipe each file runs (docs/compliance.md, "Strategies as recipes"): the strategy's
+      // own pieces, but for the guided hop searches of the power plug and the D-sub.
+      const compliance::Recipe r = compliance::resolvedRecipe(p);
+      const std::string stem = entry.path().stem().string();
+      const bool hops = std::string(strategy) == "guided" && (stem == "power_plug" || stem == "dsub25");
+      const compliance::Recipe own = compliance::strategyRecipe(p.strategy);
+      EXPECT_EQ(r.approach, own.approach) << stem << " " << strategy;
+      EXPECT_EQ(r.insertion, own.insertion) << stem << " " << strategy;
+      EXPECT_EQ(r.search, hops ? compliance::SearchKind::Hop : own.search) << stem << " " << strategy;
     }
     ++files;
   }

@@ -29,6 +29,9 @@ class TraceCsvPlot(unittest.TestCase):
                 text = f.read()
             self.assertTrue(text.startswith("<svg"), text[:80])
             self.assertIn("spiral", text)
+            # The paper's figures: position, and the sensor's force and torque, three axes each.
+            for label in ("position", "force, sensor", "torque, sensor", ">Fz<", ">Mz<"):
+                self.assertIn(label, text)
 
 
 if __name__ == "__main__":
