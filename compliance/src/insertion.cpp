@@ -348,7 +348,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     abort(AbortReason::PhaseTimeout, "linear search timed out", t);
     return;
   }
-  // Guided: past the nominal surface by more than its tolerance without contact, the part is
+  // Guarded approach: past the nominal surface by more than its tolerance without contact, the part is
   // already in the hole: straight to the insertion, whose speed does not wait for the bottom.
   if (guarded() && travel(p) - goal_.approach_distance_m > params_.surface_tolerance_m) {
     contact_travel_ = goal_.approach_distance_m;
@@ -358,7 +358,7 @@ void InsertionController::stepLinear(const core::ArmState& s, double t, double d
     return;
   }
   double speed = params_.approach_speed_mps;
-  // Guided: fast through the free space the plan vouches for, slow over the last part so that the
+  // Guarded approach: fast through the free space the plan vouches for, slow over the last part so that the
   // contact is met at the same speed as the paper's (the same force overshoot). The measured pose
   // decides, since the servo lags the command by a few cycles at speed.
   if (guarded() && travel(p) < goal_.approach_distance_m - params_.approach_slowdown_m) {
