@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <stdexcept>
@@ -55,29 +57,51 @@ TrialSample sampleTrial(const TrialErrorModel& m, std::uint64_t seed) {
 
 TrialErrorModel standardErrorModel() { return {}; }
 
-nlohmann::json errorModelToJson(const TrialErrorModel& m) {
-  const double deg = 180.0 / M_PI;
-  return {{"hole_sigma_mm", m.hole_position_sigma_m * 1e3},
-          {"hole_max_mm", m.hole_position_max_m * 1e3},
-          {"hole_bias_mm", {m.hole_position_bias_m.x() * 1e3, m.hole_position_bias_m.y() * 1e3}},
-          {"yaw_max_deg", m.hole_yaw_max_rad * deg},
-          {"tilt_max_deg", m.hole_tilt_max_rad * deg},
-          {"grasp_offset_max_mm", m.grasp_offset_max_m * 1e3},
-          {"friction_min", m.friction_min},
-          {"friction_max", m.friction_max},
-          {"base_position_max_mm", m.base_position_max_m * 1e3},
-          {"base_rotation_max_deg", m.base_rotation_max_rad * deg},
-          {"grasp_turn_approach_max_deg", m.grasp_turn_approach_max_rad * deg},
-          {"grasp_turn_closing_max_deg", m.grasp_turn_closing_max_rad * deg},
-          {"sensor_noise", m.sensor_noise}};
-}
-
 TrialErrorModel widenedErrorModel() {
   TrialErrorModel m;
   m.base_position_max_m = 0.001;
   m.base_rotation_max_rad = 0.2 * M_PI / 180.0;
   m.grasp_turn_approach_max_rad = 2.0 * M_PI / 180.0;
   return m;
+}
+
+namespace {
+
+// The error model's fields under their command-line names: one table for setting them by name,
+// listing them, and reporting them.
+struct ErrorField {
+  const char* name;
+  double TrialErrorModel::*member;
+  double si_per_unit;  // the member's SI value of one unit of the name (mm, degree, or 1)
+  double max;          // in the name's unit; infinity: no bound above
+};
+
+const std::vector<ErrorField>& errorFields() {
+  using M = TrialErrorModel;
+  const double mm = 1e-3, deg = M_PI / 180.0, none = std::numeric_limits<double>::infinity();
+  static const std::vector<ErrorField> fields = {
+      {"hole_sigma_mm", &M::hole_position_sigma_m, mm, none},
+      {"hole_max_mm", &M::hole_position_max_m, mm, none},
+      {"yaw_max_deg", &M::hole_yaw_max_rad, deg, 45.0},
+      {"tilt_max_deg", &M::hole_tilt_max_rad, deg, 45.0},
+      {"grasp_offset_max_mm", &M::grasp_offset_max_m, mm, none},
+      {"friction_min", &M::friction_min, 1.0, 2.0},
+      {"friction_max", &M::friction_max, 1.0, 2.0},
+      {"base_position_max_mm", &M::base_position_max_m, mm, 10.0},
+      {"base_rotation_max_deg", &M::base_rotation_max_rad, deg, 5.0},
+      {"grasp_turn_approach_max_deg", &M::grasp_turn_approach_max_rad, deg, 15.0},
+      {"grasp_turn_closing_max_deg", &M::grasp_turn_closing_max_rad, deg, 15.0},
+  };
+  return fields;
+}
+
+}  // namespace
+
+nlohmann::json errorModelToJson(const TrialErrorModel& m) {
+  nlohmann::json j = {{"hole_bias_mm", {m.hole_position_bias_m.x() * 1e3, m.hole_position_bias_m.y() * 1e3}},
+                      {"sensor_noise", m.sensor_noise}};
+  for (const ErrorField& f : errorFields()) j[f.name] = m.*(f.member) / f.si_per_unit;
+  return j;
 }
 
 void setTrialError(TrialErrorModel& m, const std::string& name, const std::string& value) {
@@ -90,38 +114,21 @@ void setTrialError(TrialErrorModel& m, const std::string& name, const std::strin
     throw std::invalid_argument(name + ": '" + value + "' is not a number");
   }
   if (!std::isfinite(v) || v < 0.0) throw std::invalid_argument(name + ": must be finite and >= 0, got " + value);
-  const double deg = M_PI / 180.0;
-  if (name == "hole_sigma_mm") {
-    m.hole_position_sigma_m = v * 1e-3;
-  } else if (name == "hole_max_mm") {
-    if (v <= 0.0) throw std::invalid_argument(name + ": must be > 0 (the truncation radius), got " + value);
-    m.hole_position_max_m = v * 1e-3;
-  } else if (name == "yaw_max_deg") {
-    if (v > 45.0) throw std::invalid_argument(name + ": at most 45, got " + value);
-    m.hole_yaw_max_rad = v * deg;
-  } else if (name == "tilt_max_deg") {
-    if (v > 45.0) throw std::invalid_argument(name + ": at most 45, got " + value);
-    m.hole_tilt_max_rad = v * deg;
-  } else if (name == "grasp_offset_max_mm") {
-    m.grasp_offset_max_m = v * 1e-3;
-  } else if (name == "base_position_max_mm") {
-    if (v > 10.0) throw std::invalid_argument(name + ": at most 10, got " + value);
-    m.base_position_max_m = v * 1e-3;
-  } else if (name == "base_rotation_max_deg") {
-    if (v > 5.0) throw std::invalid_argument(name + ": at most 5, got " + value);
-    m.base_rotation_max_rad = v * deg;
-  } else if (name == "grasp_turn_approach_max_deg" || name == "grasp_turn_closing_max_deg") {
-    if (v > 15.0) throw std::invalid_argument(name + ": at most 15, got " + value);
-    (name == "grasp_turn_approach_max_deg" ? m.grasp_turn_approach_max_rad : m.grasp_turn_closing_max_rad) = v * deg;
-  } else if (name == "friction_min" || name == "friction_max") {
-    if (v > 2.0) throw std::invalid_argument(name + ": at most 2, got " + value);
-    (name == "friction_min" ? m.friction_min : m.friction_max) = v;
-  } else {
-    throw std::invalid_argument("unknown error name '" + name +
-                                "' (known: hole_sigma_mm, hole_max_mm, yaw_max_deg, tilt_max_deg, "
-                                "grasp_offset_max_mm, friction_min, friction_max, base_position_max_mm, "
-                                "base_rotation_max_deg, grasp_turn_approach_max_deg, grasp_turn_closing_max_deg)");
+  const auto& fields = errorFields();
+  const auto f = std::find_if(fields.begin(), fields.end(), [&](const ErrorField& x) { return name == x.name; });
+  if (f == fields.end()) {
+    std::string known;
+    for (const ErrorField& x : fields) known += (known.empty() ? "" : ", ") + std::string(x.name);
+    throw std::invalid_argument("unknown error name '" + name + "' (known: " + known + ")");
   }
+  if (name == "hole_max_mm" && v <= 0.0)
+    throw std::invalid_argument(name + ": must be > 0 (the truncation radius), got " + value);
+  if (v > f->max) {
+    char bound[32];
+    std::snprintf(bound, sizeof bound, "%g", f->max);
+    throw std::invalid_argument(name + ": at most " + bound + ", got " + value);
+  }
+  m.*(f->member) = v * f->si_per_unit;
 }
 
 TrialOutcome runTrial(const core::CellDescription& cell_desc, const InsertionTask& task, const TrialOptions& options,
